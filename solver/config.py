@@ -1,0 +1,299 @@
+"""Configuration: the TOML case files, their schema, and the checks on every value.
+
+A case is a TOML document (``solver/cases/*.toml`` ship with the package).  Every key is known
+to the schema below: an unknown key is an error with the nearest valid key suggested, never
+silently ignored.  Every problem raises :class:`InputError` with one line naming the key.
+"""
+
+from __future__ import annotations
+
+import copy
+import difflib
+import math
+import tomllib
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+from .materials import Layer, compliance, positive_definite
+
+
+class InputError(ValueError):
+    """Bad input: the message is one line naming the key or file and what is allowed."""
+
+
+# --- schema -----------------------------------------------------------------------------------
+# Each leaf is (kind, default, check); kind is "float", "int", "str", "bool", "list", "table".
+
+POS = "> 0"
+NONNEG = ">= 0"
+
+_LAYER = {
+    "E1": ("float", None, POS),
+    "E2": ("float", None, POS),
+    "nu12": ("float", None, None),
+    "G12": ("float", None, POS),
+    "wavelength": ("float", 10.0, POS),
+    "amplitude": ("float", 0.7, NONNEG),
+    "fibre_poisson": ("float", 0.3, None),
+    "kappa": ("float", None, POS),
+}
+
+SCHEMA: dict[str, Any] = {
+    "case": {
+        "name": ("str", "custom", None),
+        "description": ("str", "", None),
+    },
+    "plate": {
+        "length": ("float", 450.0, POS),
+        "width": ("float", 250.0, POS),
+        "nx": ("int", 34, ">= 1"),
+        "ny": ("int", 19, ">= 1"),
+        "cell": ("str", "quadrilateral", ("quadrilateral", "triangle")),
+        "mesh_file": ("str", "", None),
+    },
+    "material": {
+        "thickness": ("float", 0.7, POS),
+        "theta": ("float", 0.0, None),
+        "layer1": _LAYER,
+        "layer2": _LAYER,
+    },
+    "contact": {
+        "eta": ("float", 1870.0, POS),
+        "mu": ("float", 0.3, NONNEG),
+        "eps": ("float", 1e-5, POS),
+        "friction": ("str", "regularised", ("regularised",)),
+    },
+    "loading": {
+        "dirichlet": ("list", None, None),
+        "traction": ("list", [], None),
+    },
+    "solver": {
+        "outer_tol": ("float", 1e-5, POS),
+        "max_outer": ("int", 30, ">= 1"),
+        "atol_factor": ("float", 1e-9, POS),
+        "petsc": ("table", {}, None),
+    },
+    "output": {
+        "dir": ("str", "", None),
+        "series": ("bool", False, None),
+    },
+}
+
+_DIRICHLET = {"boundary": "str", "layers": "list", "value": "list"}
+_TRACTION = {"boundary": "str", "layers": "list", "value": "list"}
+BOUNDARIES = ("clamped", "loaded", "bottom", "top")
+
+DEFAULT_DIRICHLET = [
+    {"boundary": "clamped", "layers": [1, 2], "value": [0.0, 0.0]},
+    {"boundary": "loaded", "layers": [1, 2], "value": [5.0, 0.0]},
+]
+
+
+@dataclass(frozen=True)
+class Config:
+    """A validated case: nested dictionaries of plain values, as in the TOML document."""
+
+    data: dict[str, Any]
+    source: str
+
+    def __getitem__(self, section: str) -> dict[str, Any]:
+        return self.data[section]
+
+    @property
+    def name(self) -> str:
+        return self.data["case"]["name"]
+
+    def with_overrides(self, overrides: dict[str, Any]) -> Config:
+        """A copy with ``{"section.key": value}`` replaced, validated again."""
+        data = copy.deepcopy(self.data)
+        for dotted, value in overrides.items():
+            node = data
+            *parents, leaf = dotted.split(".")
+            for key in parents:
+                node = node[key]
+            node[leaf] = value
+        return Config(validate(data, source=self.source), self.source)
+
+
+# --- loading ----------------------------------------------------------------------------------
+
+
+def known_cases() -> list[str]:
+    """The case names shipped in solver/cases."""
+    folder = resources.files("solver") / "cases"
+    return sorted(p.name[:-5] for p in folder.iterdir() if p.name.endswith(".toml"))
+
+
+def load(name_or_path: str) -> Config:
+    """Load a shipped case by name, or a TOML file by path, and validate it."""
+    path = Path(name_or_path)
+    if name_or_path.endswith(".toml") or path.exists():
+        if not path.is_file():
+            raise InputError(f"configuration file {name_or_path!r} not found")
+        try:
+            text = path.read_text()
+        except (OSError, UnicodeDecodeError) as err:
+            raise InputError(f"configuration file {name_or_path!r} cannot be read: {err}") from None
+        source = str(path)
+    else:
+        if name_or_path not in known_cases():
+            raise InputError(
+                f"unknown case {name_or_path!r}; known cases: {', '.join(known_cases())}"
+                " (or give a FILE.toml)"
+            )
+        text = (resources.files("solver") / "cases" / f"{name_or_path}.toml").read_text()
+        source = f"case {name_or_path}"
+    return loads(text, source=source)
+
+
+def loads(text: str, *, source: str = "<string>") -> Config:
+    """Parse and validate a TOML document."""
+    try:
+        raw = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as err:
+        raise InputError(f"{source}: TOML syntax error: {err}") from None
+    return Config(validate(raw, source=source), source)
+
+
+# --- validation -------------------------------------------------------------------------------
+
+
+def _unknown(key: str, where: str, allowed: list[str]) -> InputError:
+    near = difflib.get_close_matches(key, allowed, n=1)
+    hint = f"; did you mean {near[0]!r}?" if near else f"; allowed: {', '.join(allowed)}"
+    return InputError(f"unknown key {where}{key!r}{hint}")
+
+
+def _number(value: Any, key: str, kind: str) -> float | int:
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise InputError(f"{key} = {value!r}: must be a number")
+    if not math.isfinite(value):
+        raise InputError(f"{key} = {value!r}: must be a finite number")
+    if kind == "int":
+        if isinstance(value, float) and not value.is_integer():
+            raise InputError(f"{key} = {value!r}: must be an integer")
+        return int(value)
+    return float(value)
+
+
+def _check(value: Any, key: str, check: Any) -> None:
+    if check is None:
+        return
+    if isinstance(check, tuple):
+        if value not in check:
+            raise InputError(f"{key} = {value!r}: must be one of {', '.join(map(repr, check))}")
+        return
+    op, bound = check.split()
+    ok = {">": value > float(bound), ">=": value >= float(bound)}[op]
+    if not ok:
+        raise InputError(f"{key} = {value!r}: must be {check}")
+
+
+def _leaf(value: Any, key: str, spec: tuple) -> Any:
+    kind, _, check = spec
+    if kind in ("float", "int"):
+        value = _number(value, key, kind)
+    elif kind == "str" and not isinstance(value, str):
+        raise InputError(f"{key} = {value!r}: must be a string")
+    elif kind == "bool" and not isinstance(value, bool):
+        raise InputError(f"{key} = {value!r}: must be true or false")
+    elif kind == "list" and not isinstance(value, list):
+        raise InputError(f"{key}: must be an array of tables")
+    elif kind == "table" and not isinstance(value, dict):
+        raise InputError(f"{key}: must be a table")
+    _check(value, key, check)
+    return value
+
+
+def _section(raw: Any, schema: dict[str, Any], where: str) -> dict[str, Any]:
+    if not isinstance(raw, dict):
+        raise InputError(f"[{where.rstrip('.')}] must be a table")
+    for key in raw:
+        if key not in schema:
+            raise _unknown(key, where, list(schema))
+    out: dict[str, Any] = {}
+    for key, spec in schema.items():
+        if isinstance(spec, dict):
+            out[key] = _section(raw.get(key, {}), spec, f"{where}{key}.")
+        elif raw.get(key) is not None:  # TOML has no null: None is an unset default
+            out[key] = _leaf(raw[key], f"{where}{key}", spec)
+        else:
+            out[key] = copy.deepcopy(spec[1])
+    return out
+
+
+def _boundary_items(items: list, key: str, fields: dict[str, str]) -> list[dict[str, Any]]:
+    out = []
+    for i, item in enumerate(items):
+        where = f"{key}[{i}]"
+        if not isinstance(item, dict):
+            raise InputError(f"{where}: must be a table with keys {', '.join(fields)}")
+        for k in item:
+            if k not in fields:
+                raise _unknown(k, f"{where}.", list(fields))
+        for k in fields:
+            if k not in item:
+                raise InputError(f"{where}: missing key {k!r}")
+        boundary = item["boundary"]
+        if boundary not in BOUNDARIES:
+            raise InputError(
+                f"{where}.boundary = {boundary!r}: must be one of {', '.join(BOUNDARIES)}"
+            )
+        layers = item["layers"]
+        if not isinstance(layers, list) or not layers or any(
+            isinstance(a, bool) or a not in (1, 2) for a in layers
+        ):
+            raise InputError(f"{where}.layers = {layers!r}: must be a non-empty list of 1 and 2")
+        value = item["value"]
+        if not isinstance(value, list) or len(value) != 2:
+            raise InputError(f"{where}.value = {value!r}: must be [x, y]")
+        comps = []
+        for j, c in enumerate(value):
+            if (c == "free" or c is None) and fields is _DIRICHLET:
+                comps.append(None)
+            else:
+                comps.append(_number(c, f"{where}.value[{j}]", "float"))
+        out.append({"boundary": boundary, "layers": sorted(set(layers)), "value": comps})
+    return out
+
+
+def validate(raw: dict[str, Any], *, source: str = "<string>") -> dict[str, Any]:
+    """Check a parsed document against the schema and the physics; return it with defaults."""
+    data = _section(raw, SCHEMA, "")
+    for i, name in ((1, "layer1"), (2, "layer2")):
+        layer = data["material"][name]
+        for k in ("E1", "E2", "nu12", "G12"):
+            if layer[k] is None:
+                raise InputError(f"material.{name}.{k}: missing (an orthotropic layer needs it)")
+        mat = layer_of(data, i)
+        if not positive_definite(compliance(mat)):
+            raise InputError(
+                f"material.{name}: the stiffness is not positive definite "
+                f"(need nu12^2 < E1/E2 = {layer['E1'] / layer['E2']:.4g})"
+            )
+        try:
+            mat.knockdown
+        except ValueError as err:
+            raise InputError(f"material.{name}: {err}") from None
+    plate = data["plate"]
+    eps = data["contact"]["eps"]
+    if eps >= max(plate["length"], plate["width"]):
+        raise InputError(f"contact.eps = {eps!r}: must be smaller than the plate size")
+    if plate["mesh_file"] and not Path(plate["mesh_file"]).is_file():
+        raise InputError(f"plate.mesh_file = {plate['mesh_file']!r}: file not found")
+    loading = data["loading"]
+    if loading["dirichlet"] is None:
+        loading["dirichlet"] = copy.deepcopy(DEFAULT_DIRICHLET)
+    loading["dirichlet"] = _boundary_items(loading["dirichlet"], "loading.dirichlet", _DIRICHLET)
+    loading["traction"] = _boundary_items(loading["traction"], "loading.traction", _TRACTION)
+    for key, value in data["solver"]["petsc"].items():
+        if isinstance(value, dict | list):
+            raise InputError(f"solver.petsc.{key}: must be a string, number or boolean")
+    return data
+
+
+def layer_of(data: dict[str, Any], index: int) -> Layer:
+    """The :class:`Layer` of layer ``index`` (1: weft, fibres along x1; 2: warp, along x2)."""
+    return Layer(**data["material"][f"layer{index}"], fibre_axis=index - 1)

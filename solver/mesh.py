@@ -1,0 +1,144 @@
+"""The plate Ω = [0, L] × [0, W] and its mesh, built by gmsh from meshes/plate.geo.
+
+Boundary facets carry the physical groups of the geometry file: ``clamped`` (Γ₀, x = 0),
+``loaded`` (Γ₁, x = L), ``bottom`` and ``top``.  A user's .msh must carry ``clamped`` and
+``loaded`` under those names; ``bottom`` and ``top`` are optional.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+import sysconfig
+from pathlib import Path
+
+import numpy as np
+from mpi4py import MPI
+
+from . import compat
+from .config import BOUNDARIES, InputError
+
+REQUIRED = ("clamped", "loaded")
+# Bytes per cell of a two-layer Q1 solve with a direct factorisation, measured order of magnitude:
+BYTES_PER_CELL = 6.0e3
+
+
+@dataclass
+class Plate:
+    """A distributed plate mesh with its tagged boundary facets."""
+
+    mesh: object  # dolfinx.mesh.Mesh
+    facet_tags: object  # dolfinx.mesh.MeshTags
+    tags: dict[str, int]  # physical-group name -> tag
+
+    def facets(self, name: str) -> np.ndarray:
+        """Local indices of the facets of the boundary ``name``."""
+        if name not in self.tags:
+            raise InputError(f"the mesh has no boundary group {name!r}")
+        return self.facet_tags.find(self.tags[name])
+
+
+def geometry_file() -> Path:
+    """meshes/plate.geo in a checkout, or the copy installed with the package."""
+    here = Path(__file__).resolve().parent.parent / "meshes" / "plate.geo"
+    if here.is_file():
+        return here
+    return Path(sysconfig.get_paths()["data"]) / "share" / "warpweft" / "plate.geo"
+
+
+def check_size(nx: int, ny: int) -> None:
+    """Refuse, before allocating anything, a mesh whose solve cannot fit in memory."""
+    try:
+        available = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+    except (ValueError, OSError, AttributeError):
+        return
+    need = BYTES_PER_CELL * nx * ny
+    if need > available:
+        raise InputError(
+            f"plate.nx x plate.ny = {nx} x {ny}: needs about {need / 2**30:.0f} GiB, "
+            f"more than this machine's {available / 2**30:.0f} GiB"
+        )
+
+
+def build(
+    *,
+    length: float,
+    width: float,
+    nx: int,
+    ny: int,
+    cell: str = "quadrilateral",
+    mesh_file: str = "",
+    comm: MPI.Comm = MPI.COMM_WORLD,
+) -> Plate:
+    """Mesh the plate with gmsh on rank 0 (or read ``mesh_file``) and distribute it."""
+    import gmsh
+
+    if not mesh_file:
+        check_size(nx, ny)
+    error = None
+    tags: dict[str, int] = {}
+    if comm.rank == 0:
+        gmsh.initialize(interruptible=False)
+        gmsh.option.setNumber("General.Terminal", 0)
+        try:
+            if mesh_file:
+                tags = _read(gmsh, mesh_file)
+            else:
+                tags = _generate(gmsh, length, width, nx, ny, cell)
+        except InputError as err:
+            error = str(err)
+    error = comm.bcast(error, root=0)
+    if error:
+        if comm.rank == 0:
+            gmsh.finalize()
+        raise InputError(error)
+    tags = comm.bcast(tags, root=0)
+    try:
+        mesh, _, facet_tags = compat.model_to_mesh(gmsh.model, comm, 0, gdim=2)
+    finally:
+        if comm.rank == 0:
+            gmsh.finalize()
+    return Plate(mesh=mesh, facet_tags=facet_tags, tags=tags)
+
+
+def _generate(gmsh, length: float, width: float, nx: int, ny: int, cell: str) -> dict[str, int]:
+    for name, value in (("L", length), ("W", width), ("nx", nx), ("ny", ny)):
+        gmsh.parser.setNumber(name, [float(value)])
+    gmsh.parser.setNumber("quads", [1.0 if cell == "quadrilateral" else 0.0])
+    gmsh.merge(str(geometry_file()))
+    gmsh.model.mesh.generate(2)
+    return _groups(gmsh, source="meshes/plate.geo")
+
+
+def _read(gmsh, path: str) -> dict[str, int]:
+    if not Path(path).is_file():
+        raise InputError(f"mesh file {path!r} not found")
+    try:
+        gmsh.open(path)
+    except Exception as err:  # gmsh raises a bare Exception with its own message
+        raise InputError(f"mesh file {path!r} cannot be read: {err}") from None
+    if gmsh.model.getDimension() != 2:
+        raise InputError(
+            f"mesh file {path!r}: a {gmsh.model.getDimension()}D mesh, a plate needs a 2D one"
+        )
+    _, coords, _ = gmsh.model.mesh.getNodes()
+    if coords.size and np.abs(coords.reshape(-1, 3)[:, 2]).max() > 1e-12:
+        raise InputError(f"mesh file {path!r}: the plate must lie in the plane z = 0")
+    return _groups(gmsh, source=path)
+
+
+def _groups(gmsh, *, source: str) -> dict[str, int]:
+    tags = {}
+    for dim, tag in gmsh.model.getPhysicalGroups(1):
+        name = gmsh.model.getPhysicalName(dim, tag)
+        if name in BOUNDARIES:
+            tags[name] = tag
+    missing = [n for n in REQUIRED if n not in tags]
+    if missing:
+        raise InputError(
+            f"mesh {source!r} lacks the physical group(s) {', '.join(missing)} "
+            "(Γ₀ clamped at x = 0 and Γ₁ loaded at x = L)"
+        )
+    if not gmsh.model.getPhysicalGroups(2):
+        raise InputError(f"mesh {source!r} has no physical surface for the plate")
+    return tags

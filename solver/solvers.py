@@ -1,0 +1,219 @@
+"""The solvers: PETSc SNES Newton for the reduced problem, and the outer pressure loop of §5.2."""
+
+from __future__ import annotations
+
+import itertools
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import ufl
+from dolfinx import fem
+from dolfinx.fem import petsc as fem_petsc
+from mpi4py import MPI
+from petsc4py import PETSc
+
+from .model import TwoLayerModel
+
+# Newton with the bt line search on the residual-norm merit, and a direct solve by MUMPS.
+DEFAULT_PETSC: dict[str, Any] = {
+    "snes_type": "newtonls",
+    "snes_linesearch_type": "bt",
+    "snes_max_it": 50,
+    "snes_rtol": 1e-50,  # the tolerance is absolute, scaled by the load (see NewtonSolver)
+    "snes_stol": 1e-12,
+    "ksp_type": "preonly",
+    "pc_type": "lu",
+    "pc_factor_mat_solver_type": "mumps",
+}
+
+_REASONS = {v: k for k, v in vars(PETSc.SNES.ConvergedReason).items() if isinstance(v, int)}
+_prefixes = itertools.count()
+
+
+class ConvergenceError(RuntimeError):
+    """A solve that did not converge: the message names the reason, residual and outer step."""
+
+    def __init__(self, message: str, history: list[dict[str, Any]]) -> None:
+        super().__init__(message)
+        self.history = history
+
+
+def reason_name(reason: int) -> str:
+    return _REASONS.get(reason, str(reason))
+
+
+class NewtonSolver:
+    """SNES Newton on F(u) = 0 with Jacobian J and Dirichlet conditions ``bcs``.
+
+    PETSc options come from :data:`DEFAULT_PETSC`, then the user's (configuration and command
+    line), all under a private prefix so that several solvers can live in one process.
+    """
+
+    def __init__(
+        self,
+        residual: fem.Form,
+        jacobian: fem.Form,
+        u: fem.Function,
+        bcs: list[fem.DirichletBC],
+        *,
+        options: dict[str, Any] | None = None,
+        atol_factor: float = 1e-9,
+    ) -> None:
+        self.L, self.a, self.u, self.bcs = residual, jacobian, u, bcs
+        self.comm = u.function_space.mesh.comm
+        self.atol_factor = atol_factor
+        self.b = fem_petsc.create_vector(residual)
+        self.A = fem_petsc.create_matrix(jacobian)
+        self.x = self.b.copy()  # SNES iterates in its own vector (pitfall 1 of DOLFINx 0.9)
+
+        self.prefix = f"warpweft{next(_prefixes)}_"
+        db = PETSc.Options()
+        self.options = {**DEFAULT_PETSC, **(options or {})}
+        for key, value in self.options.items():
+            db[f"{self.prefix}{key}"] = _petsc_value(value)
+        self.snes = PETSc.SNES().create(self.comm)
+        self.snes.setOptionsPrefix(self.prefix)
+        self.snes.setFunction(self._F, self.b)
+        self.snes.setJacobian(self._J, self.A)
+        self.snes.setFromOptions()
+        self.snes.getKSP().setFromOptions()
+        self.atol: float | None = None
+        self.assemble_time = 0.0
+
+    # PETSc callbacks -------------------------------------------------------------------------
+
+    def _copy_in(self, x: PETSc.Vec) -> None:
+        x.ghostUpdate(addv=PETSc.InsertMode.INSERT, mode=PETSc.ScatterMode.FORWARD)
+        x.copy(self.u.x.petsc_vec)
+        self.u.x.scatter_forward()
+
+    def _F(self, snes: PETSc.SNES, x: PETSc.Vec, b: PETSc.Vec) -> None:
+        t0 = time.perf_counter()
+        self._copy_in(x)
+        with b.localForm() as b_local:
+            b_local.set(0.0)
+        fem_petsc.assemble_vector(b, self.L)
+        fem_petsc.apply_lifting(b, [self.a], bcs=[self.bcs], x0=[x], alpha=-1.0)
+        b.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
+        fem_petsc.set_bc(b, self.bcs, x, -1.0)
+        self.assemble_time += time.perf_counter() - t0
+
+    def _J(self, snes: PETSc.SNES, x: PETSc.Vec, A: PETSc.Mat, P: PETSc.Mat) -> None:
+        t0 = time.perf_counter()
+        A.zeroEntries()
+        fem_petsc.assemble_matrix(A, self.a, bcs=self.bcs)
+        A.assemble()
+        self.assemble_time += time.perf_counter() - t0
+
+    # -----------------------------------------------------------------------------------------
+
+    def residual_norm(self) -> float:
+        """|F(u)| at the current u."""
+        self.u.x.petsc_vec.copy(self.x)
+        self._F(self.snes, self.x, self.b)
+        return self.b.norm()
+
+    def solve(self) -> tuple[int, int, float]:
+        """Newton from the current u; returns (iterations, converged reason, final |F|)."""
+        if self.atol is None:
+            # Absolute tolerance scaled by the load: |F(u₀)| with u₀ the lifted boundary values.
+            # A relative one would chase round-off after a warm start (pitfall 3).
+            scale = self.residual_norm()
+            self.atol = self.atol_factor * max(scale, 1e-300)
+            rtol, _, stol, max_it = self.snes.getTolerances()
+            self.snes.setTolerances(atol=self.atol, rtol=rtol, stol=stol, max_it=max_it)
+        self.u.x.petsc_vec.copy(self.x)
+        self.snes.solve(None, self.x)
+        self.x.copy(self.u.x.petsc_vec)
+        self.u.x.scatter_forward()
+        return (
+            self.snes.getIterationNumber(),
+            self.snes.getConvergedReason(),
+            self.snes.getFunctionNorm(),
+        )
+
+    def destroy(self) -> None:
+        db = PETSc.Options()
+        for key in self.options:
+            db.delValue(f"{self.prefix}{key}")
+        self.snes.destroy()
+        self.A.destroy()
+        self.b.destroy()
+        self.x.destroy()
+
+
+def _petsc_value(value: Any) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    return "" if value is None else str(value)
+
+
+@dataclass
+class OuterResult:
+    """What the outer loop did: one entry of ``history`` per outer step."""
+
+    converged: bool
+    history: list[dict[str, Any]] = field(default_factory=list)
+
+    @property
+    def newton_iterations(self) -> list[int]:
+        return [h["newton_iterations"] for h in self.history]
+
+
+def outer_loop(
+    model: TwoLayerModel,
+    newton: NewtonSolver,
+    *,
+    tol: float,
+    max_outer: int,
+    log: Callable[[str], None] = print,
+    on_step: Callable[[int], None] | None = None,
+) -> OuterResult:
+    """The fixed point on the pressure of §5.2: p^{k+1} = p(u^k), until the relative change in
+    L² is below ``tol``.  Each solve is warm-started from the previous u."""
+    comm = model.mesh.comm
+    p_new = fem.Function(model.Q)
+    change_form = fem.form((p_new - model.p) ** 2 * ufl.dx(domain=model.mesh))
+    size_form = fem.form(p_new**2 * ufl.dx(domain=model.mesh))
+    result = OuterResult(converged=False)
+    model.lift_boundary_values()
+    for k in range(1, max_outer + 1):
+        t0 = time.perf_counter()
+        its, reason, fnorm = newton.solve()
+        step = {
+            "outer": k,
+            "newton_iterations": its,
+            "reason": reason_name(reason),
+            "residual": fnorm,
+            "time_s": time.perf_counter() - t0,
+        }
+        if reason <= 0:
+            result.history.append(step)
+            raise ConvergenceError(
+                f"Newton did not converge at outer step {k}: {reason_name(reason)} after "
+                f"{its} iterations, |F| = {fnorm:.3e} (atol {newton.atol:.3e})",
+                result.history,
+            )
+        model.update_pressure(p_new)
+        num = comm.allreduce(fem.assemble_scalar(change_form), op=MPI.SUM)
+        den = comm.allreduce(fem.assemble_scalar(size_form), op=MPI.SUM)
+        change = (num / den) ** 0.5 if den > 0 else 0.0
+        step["pressure_change"] = change
+        result.history.append(step)
+        model.p.x.array[:] = p_new.x.array
+        log(
+            f"outer {k:2d}: newton {its:2d} its ({reason_name(reason)}, |F| = {fnorm:.2e}), "
+            f"|dp|/|p| = {change:.2e}"
+        )
+        if on_step is not None:
+            on_step(k)
+        if change < tol:
+            result.converged = True
+            return result
+    raise ConvergenceError(
+        f"the pressure loop did not converge in {max_outer} outer steps "
+        f"(last |dp|/|p| = {result.history[-1]['pressure_change']:.3e} > {tol:g})",
+        result.history,
+    )
