@@ -1,0 +1,61 @@
+"""Shared fixtures.  The suite runs serially and under ``mpirun -n 2`` (see ``warpweft test``):
+tests marked ``serial_only`` spawn their own processes and are skipped inside an MPI run."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+from mpi4py import MPI
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    if MPI.COMM_WORLD.rank > 0:  # one report per MPI run: rank 0's
+        config.option.verbose = -2
+        reporter = config.pluginmanager.get_plugin("terminalreporter")
+        if reporter is not None:
+            config.pluginmanager.unregister(reporter)
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    if MPI.COMM_WORLD.size > 1:
+        skip = pytest.mark.skip(reason="spawns its own processes; run serially")
+        for item in items:
+            if "serial_only" in item.keywords:
+                item.add_marker(skip)
+
+
+@pytest.fixture
+def comm() -> MPI.Comm:
+    return MPI.COMM_WORLD
+
+
+def cli(*args: str, timeout: float = 600, cwd: Path | None = None, env: dict | None = None):
+    """Run ``python3 -m solver ARGS`` in a subprocess; returns the CompletedProcess."""
+    full_env = {**os.environ, "PYTHONPATH": str(ROOT), **(env or {})}
+    return subprocess.run(
+        [sys.executable, "-m", "solver", *args],
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        cwd=cwd or ROOT,
+        env=full_env,
+    )
+
+
+def mpirun(n: int, *args: str, timeout: float = 600, cwd: Path | None = None):
+    """Run ``mpirun -n N python3 -m solver ARGS`` in a subprocess."""
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    return subprocess.run(
+        ["mpirun", "-n", str(n), sys.executable, "-m", "solver", *args],
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        cwd=cwd or ROOT,
+        env=env,
+    )
