@@ -1,6 +1,11 @@
 """The command line: ``warpweft run``, ``warpweft test`` and friends.
 
-Exit codes: 0 success, 2 bad input, 3 the solver did not converge, 130 interrupted.
+Exit codes: 0 success, 2 bad input, 3 the solver did not converge, 130 interrupted by SIGINT
+(Ctrl-C), 143 by SIGTERM (128 + the signal number, the shell's convention).  Under MPI an
+unexpected exception on one rank prints its traceback and aborts every rank (exit 1).
+
+Test hook: the environment variable ``WARPWEFT_FAULT_RANK=R`` makes rank R raise a RuntimeError
+as the solve starts (solver/simulation.py), to test that a fault on one rank aborts them all.
 """
 
 from __future__ import annotations
@@ -8,12 +13,35 @@ from __future__ import annotations
 import argparse
 import os
 import shutil
+import signal
 import subprocess
 import sys
+import threading
+import traceback
 from pathlib import Path
 from typing import Any
 
 EXIT_OK, EXIT_INPUT, EXIT_DIVERGED, EXIT_INTERRUPTED = 0, 2, 3, 130
+EXIT_TERMINATED = 128 + signal.SIGTERM  # 143
+
+
+class Interrupted(KeyboardInterrupt):
+    """SIGINT or SIGTERM arrived: unwind (removing partial output), then exit 128 + signum."""
+
+    def __init__(self, signum: int) -> None:
+        super().__init__(signal.Signals(signum).name)
+        self.signum = signum
+
+
+def _on_signal(signum: int, frame: Any) -> None:
+    raise Interrupted(signum)
+
+
+def _handle_signals(handler: Any) -> None:
+    """Install ``handler`` for SIGINT and SIGTERM, except where they are ignored (nohup, &)."""
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        if signal.getsignal(sig) is not signal.SIG_IGN:
+            signal.signal(sig, handler)
 ROOT = Path(__file__).resolve().parent.parent
 
 
@@ -63,13 +91,56 @@ def parser() -> argparse.ArgumentParser:
     run.add_argument("--eta", type=_float, help="initial contact pressure eta, MPa")
     run.add_argument("--mu", type=_float, help="friction coefficient")
     run.add_argument("--eps", type=_float, help="regularisation epsilon, mm")
-    run.add_argument("--nx", type=int, help="elements along x")
-    run.add_argument("--ny", type=int, help="elements along y")
+    run.add_argument("--nx", type=_positive_int, help="elements along x")
+    run.add_argument("--ny", type=_positive_int, help="elements along y")
     run.add_argument("--cell", choices=["quadrilateral", "triangle"], help="element shape")
     run.add_argument("--mesh", help="a gmsh .msh with the physical groups clamped and loaded")
     run.add_argument("--out", help="output folder (default results/CASE)")
     run.add_argument("--np", type=_positive_int, default=1, help="MPI ranks (runs mpirun)")
     run.add_argument("--quiet", action="store_true", help="no progress lines")
+    run.add_argument(
+        "--keep-failed",
+        action="store_true",
+        help="if the solve fails, keep its last iterate as fields.FAILED.xdmf (for debugging)",
+    )
+    run.add_argument(
+        "--friction",
+        choices=["regularised", "exact"],
+        help="regularised (eq. 21, the paper) or exact Coulomb friction (eq. 18, Alart-Curnier)",
+    )
+    run.add_argument(
+        "--pressure",
+        choices=["outer", "coupled"],
+        help="the pressure loop of §5.2 (outer), or p(u) inside Newton (coupled)",
+    )
+    run.add_argument(
+        "--series",
+        action="store_true",
+        help="also write every outer iteration to outer_iterations.xdmf (output.series)",
+    )
+
+    figures = sub.add_parser(
+        "figures",
+        help="the paper's figures as PNGs (and the eta and eps studies)",
+        allow_abbrev=False,
+        description="Solve paper and paper-slip for theta = 0, 30, 45 and write mesh.png, "
+        "deformed_*, pressure_surface_*, pressure_contour_*, slip_*, shear_angle_*, "
+        "eta_study.png, eps_study.png and figures.json into DIR.",
+    )
+    figures.add_argument("--out", required=True, help="output folder DIR")
+    figures.add_argument("--nx", type=_positive_int, help="elements along x (default 34)")
+    figures.add_argument("--ny", type=_positive_int, help="elements along y (default 19)")
+    figures.add_argument("--np", type=_positive_int, default=1, help="MPI ranks (runs mpirun)")
+    figures.add_argument("--quiet", action="store_true", help="no progress lines")
+
+    demo = sub.add_parser(
+        "demo",
+        help="run a literate demo of demos/ (paper_plate, eta_study, eps_study)",
+        allow_abbrev=False,
+    )
+    demo.add_argument("name", help="the demo, e.g. paper_plate")
+    demo.add_argument("--np", type=_positive_int, default=1, help="MPI ranks (runs mpirun)")
+    demo.add_argument("--out", help="output folder (default results/demos/NAME)")
 
     test = sub.add_parser("test", help="run the test suite, serially and on 2 ranks")
     test.add_argument("pytest_args", nargs=argparse.REMAINDER, help="passed to pytest")
@@ -112,16 +183,87 @@ def _fail(message: str, code: int) -> int:
     return code
 
 
-def _mpirun(n: int, args: list[str]) -> int:
-    """Re-run this command under ``mpirun -n n``."""
+def _mpirun(n: int, args: list[str], *, case: str = "", out: str | None = None) -> int:
+    """Re-run this command under ``mpirun -n n``; on an interrupt, remove the temporary folder
+    that the killed ranks may have left in the output folder."""
     mpirun = shutil.which("mpirun")
     if mpirun is None:
         return _fail("--np needs mpirun, which is not on PATH", EXIT_INPUT)
     cmd = [mpirun, "-n", str(n), sys.executable, "-m", "solver", *args]
+    proc = subprocess.Popen(cmd, stderr=subprocess.PIPE, text=True, bufsize=1)
+    caught: list[int] = []
+
+    def forward(signum: int, frame: Any) -> None:  # mpirun passes SIGTERM on to the ranks
+        caught.append(signum)
+        proc.send_signal(signum)
+
+    _handle_signals(forward)
+    relay = threading.Thread(target=_relay_stderr, args=(proc.stderr,), daemon=True)
+    relay.start()
+    code = proc.wait()
+    relay.join(timeout=5)
+    if caught:
+        if case:
+            _remove_partials(case, out)
+        return _interrupted(caught[0])
+    return code
+
+
+def _remove_partials(case: str, out: str | None) -> None:
     try:
-        return subprocess.call(cmd)
-    except KeyboardInterrupt:
-        return _fail("interrupted", EXIT_INTERRUPTED)
+        from . import config, outputs
+
+        folder = out
+        if not folder:
+            cfg = config.load(case)
+            folder = cfg["output"]["dir"] or f"results/{cfg.name}"
+        outputs.remove_stale_partials(Path(folder))
+    except Exception:  # best effort: the next run in the folder removes them too
+        pass
+
+
+def _relay_stderr(stream: Any) -> None:
+    """Pass the ranks' stderr on, without mpirun's banner on a rank's non-zero exit code
+    (our one-line message has said what went wrong; aborts and kills are still reported)."""
+    block: list[str] = []
+    for line in stream:
+        if "PMIX_ERR_UNREACH" in line:
+            continue
+        if line.startswith("-----"):
+            if not block:
+                block.append(line)
+                continue
+            block.append(line)
+            if not any("exited with non-zero status" in b for b in block):
+                sys.stderr.writelines(block)
+            block = []
+        elif block:
+            block.append(line)
+        else:
+            sys.stderr.write(line)
+        sys.stderr.flush()
+    sys.stderr.writelines(block)
+    sys.stderr.flush()
+
+
+def _interrupted(signum: int) -> int:
+    name = signal.Signals(signum).name
+    return _fail(f"interrupted by {name}; no partial results written", 128 + signum)
+
+
+def _abort_all_ranks() -> None:
+    """Under MPI, print this rank's traceback once and abort every rank instead of hanging."""
+    mpi = sys.modules.get("mpi4py.MPI")
+    if mpi is None or mpi.COMM_WORLD.size == 1:
+        return
+    world = mpi.COMM_WORLD
+    traceback.print_exc()
+    sys.stderr.write(
+        f"warpweft: error: unexpected exception on rank {world.rank} of {world.size}; "
+        "aborting all ranks\n"
+    )
+    sys.stderr.flush()
+    world.Abort(1)
 
 
 def _strip_np(argv: list[str]) -> list[str]:
@@ -164,6 +306,7 @@ def cmd_run(args: argparse.Namespace, extra: list[str]) -> int:
     from mpi4py import MPI
 
     from . import config, outputs, simulation
+    from . import mesh as plate_mesh
     from .solvers import ConvergenceError
 
     comm = MPI.COMM_WORLD
@@ -178,32 +321,58 @@ def cmd_run(args: argparse.Namespace, extra: list[str]) -> int:
         ("ny", "plate.ny"),
         ("cell", "plate.cell"),
         ("mesh", "plate.mesh_file"),
+        ("friction", "contact.friction"),
+        ("pressure", "contact.pressure"),
     ):
         if getattr(args, flag) is not None:
             overrides[key] = getattr(args, flag)
     try:
         cfg = config.load(args.case).with_overrides(overrides)
         out_dir = Path(args.out or cfg["output"]["dir"] or f"results/{cfg.name}")
+        if not cfg["plate"]["mesh_file"]:  # refuse a mesh too big for memory before any output
+            plate_mesh.check_size(cfg["plate"]["nx"], cfg["plate"]["ny"])
         out = outputs.OutputDir(out_dir, comm)
     except config.InputError as err:
         return _fail(str(err), EXIT_INPUT) if comm.rank == 0 else EXIT_INPUT
+    series = out.series() if args.series or cfg["output"]["series"] else None
     try:
-        sim = simulation.run(cfg, comm=comm, petsc_options=opts, quiet=args.quiet)
+        try:
+            sim = simulation.run(
+                cfg, comm=comm, petsc_options=opts, quiet=args.quiet, on_step=series, out=out
+            )
+        finally:
+            if series is not None:
+                series.close()
     except ConvergenceError as err:
-        out.write_json(outputs.SUMMARY_FILE, simulation.failure_summary(cfg, err, comm=comm))
-        out.commit()
+        try:
+            kept = ""
+            model = getattr(err, "model", None)
+            if args.keep_failed and model is not None:
+                failed = outputs.failed_name(outputs.FIELDS_FILE)
+                out.write_fields(outputs.fields(model), model.mesh, name=failed)
+                kept = f"; its last iterate, not a solution, is in {out_dir / failed}"
+            out.write_json(outputs.SUMMARY_FILE, simulation.failure_summary(cfg, err, comm=comm))
+            out.commit(failed=True, keep_failed=args.keep_failed)
+        except BaseException:
+            out.abandon()
+            raise
         if comm.rank == 0:
-            _fail(f"{err}; no solution written ({out_dir / outputs.SUMMARY_FILE})", EXIT_DIVERGED)
+            where = f"{out_dir / outputs.SUMMARY_FILE} says converged: false{kept}"
+            _fail(f"{err}; no solution written ({where})", EXIT_DIVERGED)
         return EXIT_DIVERGED
     except config.InputError as err:
         out.discard()
         return _fail(str(err), EXIT_INPUT) if comm.rank == 0 else EXIT_INPUT
     except BaseException:
-        out.discard()
+        out.abandon()  # no collectives: the other ranks may be anywhere
         raise
-    out.write_fields(outputs.fields(sim.model), sim.model.mesh)
-    out.write_json(outputs.SUMMARY_FILE, sim.summary)
-    out.commit()
+    try:
+        out.write_fields(outputs.fields(sim.model), sim.model.mesh)
+        out.write_json(outputs.SUMMARY_FILE, sim.summary)
+        out.commit()
+    except BaseException:
+        out.abandon()
+        raise
     if comm.rank == 0 and not args.quiet:
         s = sim.summary
         print(
@@ -236,9 +405,50 @@ def cmd_test(args: argparse.Namespace) -> int:
     return 0 if serial == 0 and parallel == 0 else 1
 
 
+def cmd_figures(args: argparse.Namespace) -> int:
+    from mpi4py import MPI
+
+    from . import config, figures
+    from .solvers import ConvergenceError
+
+    comm = MPI.COMM_WORLD
+    overrides = {f"plate.{k}": getattr(args, k) for k in ("nx", "ny") if getattr(args, k)}
+    try:
+        record = figures.gallery(args.out, comm=comm, overrides=overrides, quiet=args.quiet)
+    except config.InputError as err:
+        return _fail(str(err), EXIT_INPUT) if comm.rank == 0 else EXIT_INPUT
+    except ConvergenceError as err:
+        return _fail(f"{err}; no figures written", EXIT_DIVERGED) if comm.rank == 0 else 3
+    if comm.rank == 0 and not args.quiet:
+        print(f"{len(record['pictures'])} pictures in {args.out}/ ({figures.FIGURES_FILE})")
+    return EXIT_OK
+
+
+def demos() -> list[str]:
+    """The demo names: demos/NAME.py."""
+    return sorted(p.stem for p in (ROOT / "demos").glob("*.py") if not p.stem.startswith("_"))
+
+
+def cmd_demo(args: argparse.Namespace) -> int:
+    """python3 demos/NAME.py [--out DIR], under mpirun -n N when --np N > 1."""
+    if args.name not in demos():
+        return _fail(f"unknown demo {args.name!r}; demos: {', '.join(demos())}", EXIT_INPUT)
+    cmd = [sys.executable, str(ROOT / "demos" / f"{args.name}.py")]
+    if args.out:
+        cmd += ["--out", args.out]
+    if args.np > 1:
+        mpirun = shutil.which("mpirun")
+        if mpirun is None:
+            return _fail("--np needs mpirun, which is not on PATH", EXIT_INPUT)
+        cmd = [mpirun, "-n", str(args.np), *cmd]
+    env = {**os.environ, "PYTHONPATH": f"{ROOT}{os.pathsep}{os.environ.get('PYTHONPATH', '')}"}
+    return subprocess.call(cmd, env=env)
+
+
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     args, extra = parser().parse_known_args(argv)
+    _handle_signals(_on_signal)
     try:
         if args.version:
             for name, version in versions().items():
@@ -246,13 +456,43 @@ def main(argv: list[str] | None = None) -> int:
             return EXIT_OK
         if args.command == "run":
             if args.np > 1 and "OMPI_COMM_WORLD_SIZE" not in os.environ:
-                return _mpirun(args.np, _strip_np(argv))
+                return _mpirun(args.np, _strip_np(argv), case=args.case, out=args.out)
             return cmd_run(args, extra)
         if extra:
             return _fail(f"unrecognised arguments: {' '.join(extra)}", EXIT_INPUT)
         if args.command == "test":
             return cmd_test(args)
+        if args.command == "figures":
+            if args.np > 1 and "OMPI_COMM_WORLD_SIZE" not in os.environ:
+                return _mpirun(args.np, _strip_np(argv))
+            return cmd_figures(args)
+        if args.command == "demo":
+            return cmd_demo(args)
         parser().print_help()
         return EXIT_INPUT
-    except KeyboardInterrupt:
-        return _fail("interrupted", EXIT_INTERRUPTED)
+    except KeyboardInterrupt as err:
+        return _on_interrupt(err)
+    except Exception as err:
+        cause = _interrupt_cause(err)
+        if cause is not None:  # a signal inside a PETSc callback comes back as PETSc.Error
+            return _on_interrupt(cause)
+        _abort_all_ranks()
+        raise
+
+
+def _interrupt_cause(err: BaseException) -> KeyboardInterrupt | None:
+    seen = set()
+    while err is not None and id(err) not in seen:
+        if isinstance(err, KeyboardInterrupt):
+            return err
+        seen.add(id(err))
+        err = err.__cause__ or err.__context__
+    return None
+
+
+def _on_interrupt(err: KeyboardInterrupt) -> int:
+    signum = getattr(err, "signum", signal.SIGINT)
+    mpi = sys.modules.get("mpi4py.MPI")
+    if mpi is not None and mpi.COMM_WORLD.rank > 0:
+        return 128 + signum  # rank 0 says it
+    return _interrupted(signum)

@@ -16,6 +16,8 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from .materials import Layer, compliance, positive_definite
 
 
@@ -63,7 +65,11 @@ SCHEMA: dict[str, Any] = {
         "eta": ("float", 1870.0, POS),
         "mu": ("float", 0.3, NONNEG),
         "eps": ("float", 1e-5, POS),
-        "friction": ("str", "regularised", ("regularised",)),
+        "friction": ("str", "regularised", ("regularised", "exact")),
+        # where the friction law holds: "gauss" (the quadrature of the forms, DG0 pressure),
+        # "vertex" (nodal, lumped, P1 pressure); "auto" is vertex for exact friction
+        "friction_quadrature": ("str", "auto", ("auto", "gauss", "vertex")),
+        "pressure": ("str", "outer", ("outer", "coupled")),
     },
     "loading": {
         "dirichlet": ("list", None, None),
@@ -78,6 +84,13 @@ SCHEMA: dict[str, Any] = {
     "output": {
         "dir": ("str", "", None),
         "series": ("bool", False, None),
+    },
+    # Forming (solver/forming.py): finite strains and quasi-static load steps when steps >= 1.
+    "forming": {
+        "steps": ("int", 0, ">= 0"),  # 0: the static problem of the paper
+        "min_step": ("float", 1e-3, "> 0"),  # smallest load-factor increment after cuts
+        "locking_angle": ("float", 50.0, "> 0"),  # degrees: warn and mark cells above it
+        "specimen": ("str", "plate", ("plate", "bias-extension")),
     },
 }
 
@@ -154,6 +167,8 @@ def loads(text: str, *, source: str = "<string>") -> Config:
         raw = tomllib.loads(text)
     except tomllib.TOMLDecodeError as err:
         raise InputError(f"{source}: TOML syntax error: {err}") from None
+    except RecursionError:
+        raise InputError(f"{source}: TOML arrays or tables nested too deeply") from None
     return Config(validate(raw, source=source), source)
 
 
@@ -161,9 +176,9 @@ def loads(text: str, *, source: str = "<string>") -> Config:
 
 
 def _unknown(key: str, where: str, allowed: list[str]) -> InputError:
-    near = difflib.get_close_matches(key, allowed, n=1)
-    hint = f"; did you mean {near[0]!r}?" if near else f"; allowed: {', '.join(allowed)}"
-    return InputError(f"unknown key {where}{key!r}{hint}")
+    near = difflib.get_close_matches(str(key), allowed, n=1)
+    hint = f"; did you mean {where + near[0]!r}?" if near else f"; allowed: {', '.join(allowed)}"
+    return InputError(f"unknown key {where + str(key)!r}{hint}")
 
 
 def _number(value: Any, key: str, kind: str) -> float | int:
@@ -243,7 +258,7 @@ def _boundary_items(items: list, key: str, fields: dict[str, str]) -> list[dict[
             )
         layers = item["layers"]
         if not isinstance(layers, list) or not layers or any(
-            isinstance(a, bool) or a not in (1, 2) for a in layers
+            isinstance(a, bool) or not isinstance(a, int) or a not in (1, 2) for a in layers
         ):
             raise InputError(f"{where}.layers = {layers!r}: must be a non-empty list of 1 and 2")
         value = item["value"]
@@ -268,19 +283,39 @@ def validate(raw: dict[str, Any], *, source: str = "<string>") -> dict[str, Any]
             if layer[k] is None:
                 raise InputError(f"material.{name}.{k}: missing (an orthotropic layer needs it)")
         mat = layer_of(data, i)
-        if not positive_definite(compliance(mat)):
+        with np.errstate(all="ignore"):
+            spd = positive_definite(compliance(mat))
+        if not spd:
             raise InputError(
                 f"material.{name}: the stiffness is not positive definite "
                 f"(need nu12^2 < E1/E2 = {layer['E1'] / layer['E2']:.4g})"
             )
         try:
-            mat.knockdown
+            kappa = mat.knockdown
         except ValueError as err:
             raise InputError(f"material.{name}: {err}") from None
+        except ArithmeticError:  # OverflowError from absurd waviness data
+            kappa = math.nan
+        if not (math.isfinite(kappa) and kappa > 0):
+            raise InputError(
+                f"material.{name}: the waviness data (wavelength, amplitude, fibre_poisson) "
+                "give no finite positive knock-down kappa"
+            )
     plate = data["plate"]
     eps = data["contact"]["eps"]
     if eps >= max(plate["length"], plate["width"]):
         raise InputError(f"contact.eps = {eps!r}: must be smaller than the plate size")
+    contact = data["contact"]
+    if contact["friction"] == "exact" and contact["friction_quadrature"] == "gauss":
+        raise InputError(
+            "contact.friction_quadrature = 'gauss': exact friction holds at the nodes "
+            "('vertex' or 'auto')"
+        )
+    if contact["friction"] == "exact" and contact["pressure"] == "coupled":
+        raise InputError(
+            "contact.pressure = 'coupled' needs contact.friction = 'regularised' "
+            "(exact friction freezes p at each outer step)"
+        )
     if plate["mesh_file"] and not Path(plate["mesh_file"]).is_file():
         raise InputError(f"plate.mesh_file = {plate['mesh_file']!r}: file not found")
     loading = data["loading"]
@@ -289,8 +324,11 @@ def validate(raw: dict[str, Any], *, source: str = "<string>") -> dict[str, Any]
     loading["dirichlet"] = _boundary_items(loading["dirichlet"], "loading.dirichlet", _DIRICHLET)
     loading["traction"] = _boundary_items(loading["traction"], "loading.traction", _TRACTION)
     for key, value in data["solver"]["petsc"].items():
-        if isinstance(value, dict | list):
-            raise InputError(f"solver.petsc.{key}: must be a string, number or boolean")
+        if isinstance(value, bool | str):
+            continue
+        if isinstance(value, int | float) and math.isfinite(value):
+            continue
+        raise InputError(f"solver.petsc.{key} = {value!r}: must be a string, number or boolean")
     return data
 
 

@@ -19,8 +19,9 @@ from . import compat
 from .config import BOUNDARIES, InputError
 
 REQUIRED = ("clamped", "loaded")
-# Bytes per cell of a two-layer Q1 solve with a direct factorisation, measured order of magnitude:
-BYTES_PER_CELL = 6.0e3
+# Bytes per cell of a two-layer Q1 solve with MUMPS: measured peak RSS 460 MiB at 200 x 100
+# against 167 MiB for the libraries alone, 15 kB per cell; 20 kB allows for the N log N fill.
+BYTES_PER_CELL = 2.0e4
 
 
 @dataclass
@@ -48,16 +49,31 @@ def geometry_file() -> Path:
 
 def check_size(nx: int, ny: int) -> None:
     """Refuse, before allocating anything, a mesh whose solve cannot fit in memory."""
-    try:
-        available = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
-    except (ValueError, OSError, AttributeError):
+    available = memory_limit()
+    if available is None:
         return
-    need = BYTES_PER_CELL * nx * ny
+    need = int(BYTES_PER_CELL) * int(nx) * int(ny)  # integers: TOML's have no size limit
     if need > available:
+        amount = f"about {need / 2**30:.0f} GiB" if need < 2**100 else "astronomical memory"
         raise InputError(
-            f"plate.nx x plate.ny = {nx} x {ny}: needs about {need / 2**30:.0f} GiB, "
-            f"more than this machine's {available / 2**30:.0f} GiB"
+            f"plate.nx x plate.ny = {nx} x {ny}: needs {amount}, "
+            f"more than this machine's {available / 2**30:.0f} GiB (estimated before meshing)"
         )
+
+
+def memory_limit() -> int | None:
+    """Bytes this process may use: physical memory, or a smaller cgroup (container) limit."""
+    try:
+        limit = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+    except (ValueError, OSError, AttributeError):
+        return None
+    try:
+        cgroup = Path("/sys/fs/cgroup/memory.max").read_text().strip()
+        if cgroup.isdigit():
+            limit = min(limit, int(cgroup))
+    except OSError:
+        pass
+    return limit
 
 
 def build(

@@ -6,13 +6,18 @@ the end, so that an interrupted or failed run leaves earlier results intact.
 
 from __future__ import annotations
 
+import contextlib
+import fcntl
 import json
 import os
 import shutil
-import uuid
+import signal
+import tempfile
+import time
 from pathlib import Path
 from typing import Any
 
+import basix.ufl
 import numpy as np
 import ufl
 from dolfinx import fem, io
@@ -22,6 +27,7 @@ from .config import InputError
 from .model import TwoLayerModel
 
 FIELDS_FILE = "fields.xdmf"
+SERIES_FILE = "outer_iterations.xdmf"  # output.series = true: one time value per outer step
 SUMMARY_FILE = "summary.json"
 
 
@@ -66,7 +72,8 @@ def summarise(model: TwoLayerModel) -> dict[str, Any]:
     nodal = bar.x.array.reshape(-1, 2)[: model.W.dofmap.index_map.size_local]
     max_slip = comm.allreduce(float(np.linalg.norm(nodal, axis=1).max(initial=0.0)), op=MPI.MAX)
 
-    p_owned = model.p.x.array[: model.Q.dofmap.index_map.size_local]
+    p_owned = model.p.x.array[: model.p.function_space.dofmap.index_map.size_local]
+    phi = _owned(shear_angle_field(model), model.Q)
     summary = {
         "reaction_right": reaction(model, "loaded"),
         "reaction_left": reaction(model, "clamped"),
@@ -77,13 +84,75 @@ def summarise(model: TwoLayerModel) -> dict[str, Any]:
             "max": comm.allreduce(float(p_owned.max(initial=-np.inf)), op=MPI.MAX),
             "mean": _sum(comm, fem.form(model.p * dx)) / area,
         },
+        "shear_angle_deg": {  # phi at the cell centres, the field of shear_angle*.png
+            "min": comm.allreduce(float(phi.min(initial=np.inf)), op=MPI.MIN),
+            "max": comm.allreduce(float(phi.max(initial=-np.inf)), op=MPI.MAX),
+        },
+        "coulomb": coulomb(model),
         "elastic_energy": _sum(comm, fem.form(model.elastic)),
         "friction_dissipation": _sum(
-            comm, fem.form(prm.mu * model.p * ufl.sqrt(ufl.dot(slip, slip)) * dx)
+            comm,
+            fem.form(prm.mu * model.p * ufl.sqrt(ufl.dot(slip, slip)) * model.dx_friction),
         ),
         "area": area,
     }
     return summary
+
+
+def friction_points(model: TwoLayerModel) -> fem.FunctionSpace:
+    """A scalar space whose dofs are the quadrature points of the friction integral: the
+    vertices (P1) for the nodal rule, else the points of the degree-2 rule."""
+    if model.nodal:
+        return model.N
+    cell = model.mesh.topology.cell_name()
+    degree = model.dx.metadata()["quadrature_degree"]
+    element = basix.ufl.quadrature_element(cell, value_shape=(), scheme="default", degree=degree)
+    return fem.functionspace(model.mesh, element)
+
+
+def coulomb(model: TwoLayerModel) -> dict[str, float]:
+    """The a-posteriori check of Coulomb's law (eqs. 7–8), at the friction's quadrature points.
+
+    σ_T (model.coulomb_traction) is the friction force per unit area on layer 1, with the
+    pressure the solve used; it is compared with μ p(u), p(u) of eq. (13) at the final u (for
+    the outer loop the two pressures differ by the last pressure change, < ε_p). Stick and slip
+    are the model's (|ū| ≥ ε, or the active set of exact friction). ``slip_misalignment`` is
+    assessed where the slip is at least ε (a smaller slip has no reliable direction):
+    1 − (−σ_T·ū)/(|σ_T||ū|) is 0 when the slip opposes the traction, ū = −γ σ_T with γ > 0.
+    """
+    comm = model.mesh.comm
+    prm = model.params
+    sigma = model.coulomb_traction()
+    slip = model.slip
+    p_u = fem.Function(model.P)
+    model.update_pressure(p_u)
+    bound = prm.mu * p_u
+    size = ufl.sqrt(ufl.dot(sigma, sigma))
+    ratio = ufl.conditional(ufl.gt(bound, 0.0), size / ufl.max_value(bound, 1e-300), 0.0)
+    sliding = model.sliding()
+    assessed = ufl.And(ufl.gt(sliding, 0.5), ufl.ge(ufl.dot(slip, slip), prm.eps**2))
+    cosine = -ufl.dot(sigma, slip) / (
+        ufl.max_value(size, 1e-150) * ufl.sqrt(ufl.max_value(ufl.dot(slip, slip), 1e-300))
+    )
+    points = friction_points(model)
+    n = points.dofmap.index_map.size_local
+
+    def at_points(expr) -> np.ndarray:
+        return interpolate(points, expr, "check").x.array[:n]
+
+    stick_slip = at_points((1.0 - sliding) * ufl.sqrt(ufl.dot(slip, slip)))
+    misalignment = at_points(ufl.conditional(assessed, 1.0 - cosine, 0.0))
+    dxf = model.dx_friction
+    area = _sum(comm, fem.form(fem.Constant(model.mesh, 1.0) * dxf))
+    slip_fraction = _sum(comm, fem.form(sliding * dxf)) / area
+    return {
+        "max_traction_ratio": comm.allreduce(float(at_points(ratio).max(initial=0.0)), MPI.MAX),
+        "stick_fraction": _sum(comm, fem.form((1.0 - sliding) * dxf)) / area,
+        "slip_fraction": slip_fraction,
+        "slip_misalignment": comm.allreduce(float(misalignment.max(initial=0.0)), MPI.MAX),
+        "max_stick_slip": comm.allreduce(float(stick_slip.max(initial=0.0)), MPI.MAX),
+        "points": "vertices" if model.nodal else "quadrature",
+    }
 
 
 # --- fields -----------------------------------------------------------------------------------
@@ -97,10 +166,23 @@ def interpolate(space: fem.FunctionSpace, expr, name: str) -> fem.Function:
     return f
 
 
-def fields(model: TwoLayerModel) -> list[fem.Function]:
-    """The fields written for ParaView, with names that say what and in which unit."""
+def _owned(f: fem.Function, space: fem.FunctionSpace) -> np.ndarray:
+    """The values of ``f`` at the dofs this rank owns."""
+    index_map = space.dofmap.index_map
+    return f.x.array[: index_map.size_local * space.dofmap.index_map_bs]
+
+
+def shear_angle_field(model: TwoLayerModel) -> fem.Function:
+    """φ in degrees at the cell centres (DG0)."""
     from .model import shear_angle
 
+    return interpolate(
+        model.Q, shear_angle(model.u1, model.u2, R=model.R), "phi (shear angle) [deg]"
+    )
+
+
+def fields(model: TwoLayerModel) -> list[fem.Function]:
+    """The fields written for ParaView, with names that say what and in which unit."""
     prm = model.params
     u1 = interpolate(model.W, model.u1, "u1 (weft) [mm]")
     u2 = interpolate(model.W, model.u2, "u2 (warp) [mm]")
@@ -110,58 +192,248 @@ def fields(model: TwoLayerModel) -> list[fem.Function]:
     indicator.x.array[:] = (nodal >= prm.eps.value).astype(float)
     p = model.p.copy()
     p.name = "p (contact pressure) [MPa]"
-    phi = interpolate(model.Q, shear_angle(model.u1, model.u2, R=model.R), "phi (shear angle) [deg]")
-    return [u1, u2, bar, indicator, p, phi]
+    phi = shear_angle_field(model)
+    traction = interpolate(model.W, model.coulomb_traction(), "sigma_T (friction on layer 1) [MPa]")
+    return [u1, u2, bar, indicator, p, phi, traction]
 
 
 # --- writing, atomically ----------------------------------------------------------------------
 
 
 class OutputDir:
-    """An output folder whose files appear only when :meth:`commit` renames them into place."""
+    """An output folder whose files appear only when :meth:`commit` renames them into place.
+
+    A run writes into ``DIR/.partial-XXXXXXXX`` (rank 0 holds an flock on its ``.lock`` while
+    the run lives); :meth:`commit` swaps the new files in, ``summary.json`` last, and removes
+    the result files of an earlier run that this one did not write, so the folder always holds
+    one run's results.  A folder without ``summary.json`` is incomplete.  :meth:`discard` (bad
+    input) and :meth:`abandon` (interrupt) remove the temporary folder and any folder this run
+    created.  A ``.partial-*`` left by ``kill -9`` is removed by the next run in the folder
+    (its lock is free), and is ignorable meanwhile.
+    """
 
     def __init__(self, path: str | Path, comm: MPI.Comm) -> None:
         self.path = Path(path)
         self.comm = comm
+        self._created: list[Path] = []
+        self._lock: int | None = None
         error = None
         token = None
         if comm.rank == 0:
             try:
-                self.path.mkdir(parents=True, exist_ok=True)
-                token = uuid.uuid4().hex[:8]
-                (self.path / f".partial-{token}").mkdir()
+                self._created = _mkdirs(self.path)
+                remove_stale_partials(self.path)
+                tmp = Path(tempfile.mkdtemp(prefix=PARTIAL_PREFIX, dir=self.path))
+                token = tmp.name
+                self._lock = _hold_lock(tmp / LOCK_FILE)
             except OSError as err:
-                error = f"output folder {str(path)!r} cannot be written: {err.strerror}"
+                self._remove_created()
+                why = err.strerror or str(err)
+                error = f"output folder {str(path)!r} cannot be written: {why}"
         error, token = comm.bcast((error, token), root=0)
         if error:
             raise InputError(error)
-        self.tmp = self.path / f".partial-{token}"
+        self.tmp = self.path / token
 
-    def write_fields(self, functions: list[fem.Function], mesh) -> None:
+    def write_fields(self, functions: list[fem.Function], mesh, *, name: str = FIELDS_FILE) -> None:
         """XDMF (with its HDF5 heavy data), written collectively."""
-        with io.XDMFFile(self.comm, self.tmp / FIELDS_FILE, "w") as xdmf:
+        with io.XDMFFile(self.comm, self.tmp / name, "w") as xdmf:
             xdmf.write_mesh(mesh)
             for f in functions:
                 xdmf.write_function(f)
+
+    def series(self) -> SeriesWriter:
+        """A writer of the outer iterations into :data:`SERIES_FILE` (pass it as ``on_step``)."""
+        return SeriesWriter(self.tmp / SERIES_FILE)
 
     def write_json(self, name: str, data: dict[str, Any]) -> None:
         if self.comm.rank == 0:
             (self.tmp / name).write_text(json.dumps(data, indent=2, default=_jsonable) + "\n")
 
-    def commit(self) -> None:
-        """Rename everything into place (the summary last) and remove the temporary folder."""
+    def commit(self, *, failed: bool = False, keep_failed: bool = False) -> None:
+        """Rename everything into place (the summary last) and remove the temporary folder.
+
+        ``failed``: the run did not converge; fields written during it (e.g. the series) are
+        dropped, or with ``keep_failed`` renamed to ``*.FAILED.xdmf``.  SIGINT and SIGTERM wait
+        until the renaming is done."""
         self.comm.barrier()
         if self.comm.rank == 0:
-            names = sorted(os.listdir(self.tmp), key=lambda n: n == SUMMARY_FILE)
-            for name in names:
-                os.replace(self.tmp / name, self.path / name)
-            self.tmp.rmdir()
+            with _signals_deferred():
+                if failed:
+                    _mark_failed(self.tmp, keep=keep_failed)
+                names = sorted(
+                    (n for n in os.listdir(self.tmp) if n != LOCK_FILE),
+                    key=lambda n: (n == SUMMARY_FILE, n.endswith(".xdmf"), n),
+                )
+                (self.path / SUMMARY_FILE).unlink(missing_ok=True)  # incomplete from here on
+                for name in names:
+                    if name != SUMMARY_FILE:
+                        os.replace(self.tmp / name, self.path / name)
+                for stale in sorted(set(RESULT_FILES) - set(names)):
+                    (self.path / stale).unlink(missing_ok=True)
+                if SUMMARY_FILE in names:
+                    os.replace(self.tmp / SUMMARY_FILE, self.path / SUMMARY_FILE)
+                shutil.rmtree(self.tmp, ignore_errors=True)
+                self._release()
         self.comm.barrier()
 
     def discard(self) -> None:
+        """Remove what this run wrote (collective: bad input found on every rank)."""
         self.comm.barrier()
+        self.abandon()
+
+    def abandon(self) -> None:
+        """Remove what this run wrote, on rank 0 alone (for an interrupt: no collectives)."""
         if self.comm.rank == 0:
             shutil.rmtree(self.tmp, ignore_errors=True)
+            self._release()
+            self._remove_created()
+
+    def _release(self) -> None:
+        if self._lock is not None:
+            os.close(self._lock)
+            self._lock = None
+
+    def _remove_created(self) -> None:
+        for folder in reversed(self._created):  # deepest first; only if still empty
+            try:
+                folder.rmdir()
+            except OSError:
+                break
+        self._created = []
+
+
+PARTIAL_PREFIX = ".partial-"
+LOCK_FILE = ".lock"
+STALE_UNLOCKED_S = 60.0  # a .partial-* without a lock file this old is a crashed run's
+
+
+def failed_name(name: str) -> str:
+    """fields.xdmf -> fields.FAILED.xdmf: the last iterate of a run that did not converge."""
+    stem, ext = os.path.splitext(name)
+    return f"{stem}.FAILED{ext}"
+
+
+def _h5(name: str) -> str:
+    return os.path.splitext(name)[0] + ".h5"
+
+
+# Every file a run may leave in its folder; a commit removes those it did not write itself.
+RESULT_FILES = tuple(
+    [SUMMARY_FILE]
+    + [f for x in (FIELDS_FILE, SERIES_FILE) for n in (x, failed_name(x)) for f in (n, _h5(n))]
+)
+
+
+def _mkdirs(path: Path) -> list[Path]:
+    """``mkdir -p``, returning the folders it created (outermost first)."""
+    if path.exists() and not path.is_dir():
+        raise NotADirectoryError(0, "it is a file, not a folder")
+    missing = []
+    p = path
+    while not p.exists():
+        missing.append(p)
+        p = p.parent
+    created = []
+    for folder in reversed(missing):
+        folder.mkdir()
+        created.append(folder)
+    return created
+
+
+def _hold_lock(path: Path) -> int:
+    fd = os.open(path, os.O_CREAT | os.O_RDWR, 0o644)
+    fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    return fd
+
+
+def remove_stale_partials(path: Path) -> list[Path]:
+    """Remove the ``.partial-*`` folders of runs that died (their lock is free); keep others'."""
+    removed = []
+    for tmp in Path(path).glob(f"{PARTIAL_PREFIX}*"):
+        try:
+            if not tmp.is_dir():
+                continue
+            lock = tmp / LOCK_FILE
+            if lock.exists():
+                fd = os.open(lock, os.O_RDWR)
+                try:
+                    fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+                except BlockingIOError:
+                    continue  # a live run
+                finally:
+                    os.close(fd)
+            elif time.time() - tmp.stat().st_mtime < STALE_UNLOCKED_S:
+                continue  # a run that is just starting
+            shutil.rmtree(tmp, ignore_errors=True)
+            removed.append(tmp)
+        except OSError:
+            continue
+    return removed
+
+
+def _mark_failed(tmp: Path, *, keep: bool) -> None:
+    """Drop (or rename to *.FAILED.*) the fields written during a run that failed."""
+    for xdmf in sorted(tmp.glob("*.xdmf")):
+        if ".FAILED." in xdmf.name:
+            continue
+        h5 = tmp / _h5(xdmf.name)
+        if keep:
+            new = failed_name(xdmf.name)
+            text = xdmf.read_text().replace(f"{h5.name}:", f"{_h5(new)}:")
+            (tmp / new).write_text(text)
+            if h5.exists():
+                os.replace(h5, tmp / _h5(new))
+        xdmf.unlink()
+        h5.unlink(missing_ok=True)
+
+
+@contextlib.contextmanager
+def _signals_deferred():
+    """SIGINT and SIGTERM are held back inside this block and handled as usual afterwards.
+
+    Python-level handlers, not a signal mask: MPI's threads would take a masked signal."""
+    held: list[int] = []
+    old = {}
+    try:
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            handler = signal.getsignal(sig)
+            if handler not in (signal.SIG_IGN, None):
+                old[sig] = signal.signal(sig, lambda signum, frame: held.append(signum))
+    except ValueError:  # not the main thread: nothing to defer
+        pass
+    try:
+        yield
+    finally:
+        for sig, handler in old.items():
+            signal.signal(sig, handler)
+        if held:
+            handler = old[held[0]]
+            if callable(handler):
+                handler(held[0], None)
+            else:
+                signal.raise_signal(held[0])
+
+
+class SeriesWriter:
+    """The fields after each outer step k, at time value t = k, so that ParaView plays the
+    convergence of p.  Called with k by the outer loop; written collectively."""
+
+    def __init__(self, path: Path) -> None:
+        self.path = path
+        self.xdmf: io.XDMFFile | None = None
+
+    def __call__(self, model: TwoLayerModel, k: int) -> None:
+        if self.xdmf is None:
+            self.xdmf = io.XDMFFile(model.mesh.comm, self.path, "w")
+            self.xdmf.write_mesh(model.mesh)
+        for f in fields(model):
+            self.xdmf.write_function(f, float(k))
+
+    def close(self) -> None:
+        if self.xdmf is not None:
+            self.xdmf.close()
+            self.xdmf = None
 
 
 def _jsonable(x: Any) -> Any:

@@ -9,6 +9,10 @@ This is the API that the command line, the demos and the tests share::
 
 from __future__ import annotations
 
+import ctypes
+import functools
+import os
+import sys
 import time
 from dataclasses import dataclass, field
 from typing import Any
@@ -17,9 +21,9 @@ from mpi4py import MPI
 
 from . import mesh as plate_mesh
 from . import outputs
-from .config import Config
+from .config import Config, InputError
 from .model import TwoLayerModel
-from .solvers import ConvergenceError, NewtonSolver, OuterResult, outer_loop
+from .solvers import ConvergenceError, NewtonSolver, OuterResult, coupled_solve, outer_loop
 
 
 @dataclass
@@ -40,8 +44,14 @@ def _log(comm: MPI.Comm, quiet: bool):
     return log
 
 
-def build_model(cfg: Config, *, comm: MPI.Comm = MPI.COMM_WORLD, body_forces=None) -> TwoLayerModel:
-    """Mesh the plate and set up the two-layer model of ``cfg``."""
+def build_model(
+    cfg: Config, *, comm: MPI.Comm = MPI.COMM_WORLD, body_forces=None, plate=None, **kwargs
+) -> TwoLayerModel:
+    """Mesh the plate and set up the two-layer model of ``cfg`` (on ``plate``, a
+    :class:`mesh.Plate`, if given: solutions on one mesh compare dof by dof).  Other keywords
+    go to :class:`TwoLayerModel`."""
+    if plate is not None:
+        return TwoLayerModel(plate, cfg, body_forces=body_forces, **kwargs)
     plate = cfg["plate"]
     mesh = plate_mesh.build(
         length=plate["length"],
@@ -52,7 +62,7 @@ def build_model(cfg: Config, *, comm: MPI.Comm = MPI.COMM_WORLD, body_forces=Non
         mesh_file=plate["mesh_file"],
         comm=comm,
     )
-    return TwoLayerModel(mesh, cfg, body_forces=body_forces)
+    return TwoLayerModel(mesh, cfg, body_forces=body_forces, **kwargs)
 
 
 def run(
@@ -62,17 +72,32 @@ def run(
     petsc_options: dict[str, Any] | None = None,
     quiet: bool = False,
     body_forces=None,
+    on_step=None,
+    plate=None,
+    model_options: dict[str, Any] | None = None,
+    out=None,
 ) -> Simulation:
-    """Solve ``cfg``; raises :class:`ConvergenceError` (with the history) when it fails."""
+    """Solve ``cfg``; raises :class:`ConvergenceError` (with the history) when it fails.
+
+    ``on_step(model, k)``, if given, is called after each outer step k (for example an
+    :class:`outputs.SeriesWriter`, for output.series).  A case with ``forming.steps >= 1`` goes
+    to the quasi-static driver of :mod:`solver.forming`, which writes its time series and
+    figures into ``out`` (an :class:`outputs.OutputDir`) if given."""
+    if cfg["forming"]["steps"] > 0:
+        from . import forming
+
+        return forming.run(cfg, comm=comm, petsc_options=petsc_options, quiet=quiet, out=out)
     t0 = time.perf_counter()
     log = _log(comm, quiet)
-    model = build_model(cfg, comm=comm, body_forces=body_forces)
+    model_options = model_options or {}
+    model = build_model(cfg, comm=comm, body_forces=body_forces, plate=plate, **model_options)
     dofs = model.V.dofmap.index_map.size_global * model.V.dofmap.index_map_bs
     log(
         f"warpweft: case {cfg.name}, {dofs} unknowns on {comm.size} rank(s), "
         f"theta = {cfg['material']['theta']:g} deg, eta = {cfg['contact']['eta']:g} MPa, "
         f"mu = {cfg['contact']['mu']:g}, eps = {cfg['contact']['eps']:g} mm"
     )
+    _fault_hook(comm)
     options = {**cfg["solver"]["petsc"], **(petsc_options or {})}
     newton = NewtonSolver(
         model.residual,
@@ -82,14 +107,62 @@ def run(
         options=options,
         atol_factor=cfg["solver"]["atol_factor"],
     )
+    checked = False
+
+    def check_options() -> None:  # after a solve PETSc has read every option it will read
+        nonlocal checked
+        if not checked:
+            checked = True
+            unused = unused_petsc_options(newton.prefix, options)
+            if unused:
+                raise InputError(_unused_message(unused) + "; nothing written")
+
+    def step(k: int) -> None:
+        check_options()
+        if on_step is not None:
+            on_step(model, k)
+
+    fallback = None
     try:
-        result = outer_loop(
-            model,
-            newton,
-            tol=cfg["solver"]["outer_tol"],
-            max_outer=cfg["solver"]["max_outer"],
-            log=log,
-        )
+        if model.coupled:
+            try:
+                result = coupled_solve(model, newton, log=log)
+            except ConvergenceError as err:  # Φ is not convex: fall back to the outer loop
+                log(f"warpweft: {err}; falling back to the outer pressure loop")
+                fallback = str(err)
+                newton.destroy()
+                model = build_model(
+                    cfg.with_overrides({"contact.pressure": "outer"}),
+                    comm=comm,
+                    body_forces=body_forces,
+                    plate=model.plate,
+                    **model_options,
+                )
+                newton = NewtonSolver(
+                    model.residual,
+                    model.jacobian,
+                    model.u,
+                    model.bcs,
+                    options=options,
+                    atol_factor=cfg["solver"]["atol_factor"],
+                )
+        if not model.coupled:
+            result = outer_loop(
+                model,
+                newton,
+                tol=cfg["solver"]["outer_tol"],
+                max_outer=cfg["solver"]["max_outer"],
+                log=log,
+                on_step=step,
+            )
+        check_options()
+    except ConvergenceError as err:
+        if not checked and comm.rank == 0:
+            unused = unused_petsc_options(newton.prefix, options)
+            if unused:
+                sys.stderr.write(f"warpweft: warning: {_unused_message(unused)}\n")
+        err.model = model  # the last iterate, for --keep-failed
+        raise
     finally:
         newton.destroy()
     sim = Simulation(cfg=cfg, model=model, result=result)
@@ -100,6 +173,11 @@ def run(
         "newton_iterations": result.newton_iterations,
         "dofs": dofs,
         "ranks": comm.size,
+        "pressure_coupling": {
+            "requested": cfg["contact"]["pressure"],
+            "used": "coupled" if model.coupled else "outer",
+            **({"coupled_failure": fallback} if fallback else {}),
+        },
         **outputs.summarise(model),
         "history": result.history,
         "parameters": cfg.data,
@@ -117,3 +195,54 @@ def failure_summary(cfg: Config, err: ConvergenceError, *, comm: MPI.Comm) -> di
         "ranks": comm.size,
         "parameters": cfg.data,
     }
+
+
+# --- reliability: PETSc options that were never used, and the fault hook ---------------------
+
+FAULT_RANK_ENV = "WARPWEFT_FAULT_RANK"
+
+
+def _fault_hook(comm: MPI.Comm) -> None:
+    """Test hook (see solver/cli.py): raise on rank $WARPWEFT_FAULT_RANK as the solve starts."""
+    rank = os.environ.get(FAULT_RANK_ENV, "").strip()
+    if rank and rank == str(comm.rank):
+        raise RuntimeError(f"deliberate fault on rank {comm.rank} ({FAULT_RANK_ENV}={rank})")
+
+
+@functools.cache
+def _petsc_options_used():
+    """PetscOptionsUsed from the loaded libpetsc (petsc4py 3.22 does not wrap it), or None."""
+    try:
+        with open("/proc/self/maps") as maps:
+            paths = {line.split()[-1] for line in maps if "/libpetsc" in line}
+        lib = ctypes.CDLL(sorted(paths)[0])
+        used = lib.PetscOptionsUsed
+    except (OSError, IndexError, AttributeError):
+        return None
+    used.argtypes = [ctypes.c_void_p, ctypes.c_char_p, ctypes.POINTER(ctypes.c_int)]
+    used.restype = ctypes.c_int
+    return used
+
+
+def unused_petsc_options(prefix: str, keys) -> list[str] | None:
+    """The PETSc options (without ``prefix``) that PETSc never read; None if it cannot tell.
+
+    The same test as PETSc's ``-options_left``, asked before the prefixed options are deleted.
+    """
+    used = _petsc_options_used()
+    if used is None:
+        return None
+    out = []
+    for key in keys:
+        flag = ctypes.c_int(0)
+        if used(None, f"{prefix}{key}".encode(), ctypes.byref(flag)) == 0 and not flag.value:
+            out.append(key)
+    return out
+
+
+def _unused_message(keys: list[str]) -> str:
+    names = ", ".join(f"-{k}" for k in keys)
+    return (
+        f"PETSc option(s) {names} never used: unknown, misspelt or not applicable to this "
+        "solver (PETSc: 'There are options you set that were not used!')"
+    )

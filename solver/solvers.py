@@ -8,6 +8,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
+import numpy as np
 import ufl
 from dolfinx import fem
 from dolfinx.fem import petsc as fem_petsc
@@ -29,6 +30,9 @@ DEFAULT_PETSC: dict[str, Any] = {
 }
 
 _REASONS = {v: k for k, v in vars(PETSc.SNES.ConvergedReason).items() if isinstance(v, int)}
+# Newton stopped by its line search with |F| under the round-off bound of NewtonSolver.roundoff_floor
+CONVERGED_ROUNDOFF = 100
+_REASONS[CONVERGED_ROUNDOFF] = "CONVERGED_ROUNDOFF"
 _prefixes = itertools.count()
 
 
@@ -60,8 +64,12 @@ class NewtonSolver:
         *,
         options: dict[str, Any] | None = None,
         atol_factor: float = 1e-9,
+        objective: fem.Form | None = None,
     ) -> None:
+        """``objective``, the energy whose gradient is ``residual`` if there is one, makes the
+        line search descend the energy rather than |F| (robust across the kink of ρ_ε)."""
         self.L, self.a, self.u, self.bcs = residual, jacobian, u, bcs
+        self.objective = objective
         self.comm = u.function_space.mesh.comm
         self.atol_factor = atol_factor
         self.b = fem_petsc.create_vector(residual)
@@ -77,6 +85,8 @@ class NewtonSolver:
         self.snes.setOptionsPrefix(self.prefix)
         self.snes.setFunction(self._F, self.b)
         self.snes.setJacobian(self._J, self.A)
+        if objective is not None:
+            self.snes.setObjective(self._objective)
         self.snes.setFromOptions()
         self.snes.getKSP().setFromOptions()
         self.atol: float | None = None
@@ -100,6 +110,10 @@ class NewtonSolver:
         fem_petsc.set_bc(b, self.bcs, x, -1.0)
         self.assemble_time += time.perf_counter() - t0
 
+    def _objective(self, snes: PETSc.SNES, x: PETSc.Vec) -> float:
+        self._copy_in(x)
+        return self.comm.allreduce(fem.assemble_scalar(self.objective), op=MPI.SUM)
+
     def _J(self, snes: PETSc.SNES, x: PETSc.Vec, A: PETSc.Mat, P: PETSc.Mat) -> None:
         t0 = time.perf_counter()
         A.zeroEntries()
@@ -115,24 +129,35 @@ class NewtonSolver:
         self._F(self.snes, self.x, self.b)
         return self.b.norm()
 
+    def roundoff_floor(self) -> float:
+        """10 ε_mach ‖J‖∞ ‖u‖∞: a bound on the residual's round-off at the current u.
+
+        In stick zones the friction stiffness μp/ε multiplies u¹ and u², which nearly cancel; the
+        residual cannot fall below this, and a tolerance under it would fail (large μ, small ε).
+        """
+        self.u.x.petsc_vec.copy(self.x)
+        self._J(self.snes, self.x, self.A, self.A)
+        eps = float(np.finfo(PETSc.RealType).eps)
+        return 10.0 * eps * self.A.norm(PETSc.NormType.INFINITY) * self.x.norm(PETSc.NormType.INFINITY)
+
     def solve(self) -> tuple[int, int, float]:
         """Newton from the current u; returns (iterations, converged reason, final |F|)."""
         if self.atol is None:
             # Absolute tolerance scaled by the load: |F(u₀)| with u₀ the lifted boundary values.
             # A relative one would chase round-off after a warm start (pitfall 3).
             scale = self.residual_norm()
-            self.atol = self.atol_factor * max(scale, 1e-300)
+            self.atol = max(self.atol_factor * scale, 1e-300)
             rtol, _, stol, max_it = self.snes.getTolerances()
             self.snes.setTolerances(atol=self.atol, rtol=rtol, stol=stol, max_it=max_it)
         self.u.x.petsc_vec.copy(self.x)
         self.snes.solve(None, self.x)
         self.x.copy(self.u.x.petsc_vec)
         self.u.x.scatter_forward()
-        return (
-            self.snes.getIterationNumber(),
-            self.snes.getConvergedReason(),
-            self.snes.getFunctionNorm(),
-        )
+        reason, fnorm = self.snes.getConvergedReason(), self.snes.getFunctionNorm()
+        stalled = reason == PETSc.SNES.ConvergedReason.DIVERGED_LINE_SEARCH
+        if stalled and fnorm <= self.roundoff_floor():
+            reason = CONVERGED_ROUNDOFF  # no descent left: the residual is round-off
+        return self.snes.getIterationNumber(), reason, fnorm
 
     def destroy(self) -> None:
         db = PETSc.Options()
@@ -142,6 +167,100 @@ class NewtonSolver:
         self.A.destroy()
         self.b.destroy()
         self.x.destroy()
+
+
+class SubstitutionSolver(NewtonSolver):
+    """The paper's successive substitution (eq. 25): each step solves the linear system with
+    the friction operator frozen at the previous iterate (``model.substitution_jacobian``).
+
+    It is SNES with full steps and that operator in place of the Jacobian: at u^{k-1} the lagged
+    residual equals F(u^{k-1}), so u^k = u^{k-1} − A(u^{k-1})⁻¹F(u^{k-1}) is eq. (25).  The sparsity
+    never changes, so PETSc (MUMPS) reuses the symbolic factorisation.  It stops on the same
+    absolute |F| as Newton (the same answer); the linear rate makes that many steps at small ε.
+    """
+
+    PETSC: dict[str, Any] = {"snes_linesearch_type": "basic", "snes_max_it": 5000}
+
+    def __init__(self, model: TwoLayerModel, *, options=None, atol_factor: float = 1e-9) -> None:
+        super().__init__(
+            model.residual,
+            model.substitution_jacobian(),
+            model.u,
+            model.bcs,
+            options={**self.PETSC, **(options or {})},
+            atol_factor=atol_factor,
+        )
+
+
+class PrimalDualNewtonSolver(NewtonSolver):
+    """Newton on the primal–dual form of the regularised friction, with full steps.
+
+    The friction force λ (at the quadrature points) is an iterate of its own: before each
+    Jacobian it is linearised from the previous iterate and projected onto |λ| ≤ μp, and the
+    Jacobian uses it in :func:`model.dual_friction_tangent`.  Primal Newton (λ = μp ū/|ū|) needs
+    45 steps on paper-slip 34×19 and fails at 136×76: its tangent has no stiffness along the slip
+    direction, and the bt line search then takes tiny steps; this method needs 10 + 2 and 13 + 3.
+    The residual, its tolerance and so the answer are those of Newton.
+    """
+
+    # The Jacobian is symmetric positive definite: MUMPS Cholesky (half LU's work), and CG
+    # preconditioned by the last factorisation, refactorised only when CG needs > refactor_its.
+    PETSC: dict[str, Any] = {
+        "snes_linesearch_type": "basic",
+        "snes_max_linear_solve_fail": 1000,
+        "ksp_type": "cg",
+        "ksp_rtol": 1e-8,
+        "ksp_max_it": 40,
+        "pc_type": "cholesky",
+    }
+
+    def __init__(
+        self,
+        model: TwoLayerModel,
+        *,
+        options=None,
+        atol_factor: float = 1e-9,
+        refactor_its: int = 8,
+    ) -> None:
+        self.pd = model.primal_dual()
+        self._first = True
+        self.refactor_its = refactor_its
+        self.factorisations = 0
+        super().__init__(
+            model.residual,
+            self.pd.jacobian,
+            model.u,
+            model.bcs,
+            options={**self.PETSC, **(options or {})},
+            atol_factor=atol_factor,
+        )
+        # The preconditioning matrix is a copy of the Jacobian, renewed only to refactorise:
+        # while it is unchanged PCSetUp keeps the factorisation (and SNES cannot reset that).
+        self.P = fem_petsc.create_matrix(self.pd.jacobian)
+        self.P.assemble()
+        self.snes.setJacobian(self._J, self.A, self.P)
+
+    def _J(self, snes: PETSc.SNES, x: PETSc.Vec, A: PETSc.Mat, P: PETSc.Mat) -> None:
+        t0 = time.perf_counter()
+        self._copy_in(x)
+        self.pd.update(first=self._first)
+        ksp = snes.getKSP()
+        refactor = (
+            self._first
+            or ksp.getType() == PETSc.KSP.Type.PREONLY
+            or ksp.getIterationNumber() > self.refactor_its
+            or ksp.getConvergedReason() < 0
+        )
+        self._first = False
+        self.assemble_time += time.perf_counter() - t0
+        super()._J(snes, x, A, A)
+        if refactor:
+            self.factorisations += 1
+            A.copy(P, structure=PETSc.Mat.Structure.SAME_NONZERO_PATTERN)
+
+    def destroy(self) -> None:
+        super().destroy()
+        self.P.destroy()
 
 
 def _petsc_value(value: Any) -> str:
@@ -174,7 +293,7 @@ def outer_loop(
     """The fixed point on the pressure of §5.2: p^{k+1} = p(u^k), until the relative change in
     L² is below ``tol``.  Each solve is warm-started from the previous u."""
     comm = model.mesh.comm
-    p_new = fem.Function(model.Q)
+    p_new = fem.Function(model.p.function_space)
     change_form = fem.form((p_new - model.p) ** 2 * ufl.dx(domain=model.mesh))
     size_form = fem.form(p_new**2 * ufl.dx(domain=model.mesh))
     result = OuterResult(converged=False)
@@ -187,6 +306,7 @@ def outer_loop(
             "newton_iterations": its,
             "reason": reason_name(reason),
             "residual": fnorm,
+            "linear_iterations": newton.snes.getLinearSolveIterations(),
             "time_s": time.perf_counter() - t0,
         }
         if reason <= 0:
@@ -217,3 +337,40 @@ def outer_loop(
         f"(last |dp|/|p| = {result.history[-1]['pressure_change']:.3e} > {tol:g})",
         result.history,
     )
+
+
+def coupled_solve(
+    model: TwoLayerModel, newton: NewtonSolver, *, log: Callable[[str], None] = print
+) -> OuterResult:
+    """p = p(u) inside the residual (contact.pressure = "coupled"): one Newton solve with the
+    full, non-symmetric Jacobian, from the lifted boundary values and p = η; no outer loop.
+
+    Φ(u, v) is not convex in u and the residual derives from no energy: Newton converges only
+    locally and the line search has no energy to descend. A failure raises ConvergenceError
+    (simulation.run then falls back to the outer loop and says so)."""
+    if not model.coupled:
+        raise ValueError("coupled_solve needs a model with contact.pressure = 'coupled'")
+    model.lift_boundary_values()
+    _, dofs = model.V.sub(model.V.num_sub_spaces - 1).collapse()
+    model.u.x.array[dofs] = model.params.eta.value
+    model.u.x.scatter_forward()
+    t0 = time.perf_counter()
+    its, reason, fnorm = newton.solve()
+    step = {
+        "outer": 1,
+        "newton_iterations": its,
+        "reason": reason_name(reason),
+        "residual": fnorm,
+        "time_s": time.perf_counter() - t0,
+    }
+    result = OuterResult(converged=reason > 0, history=[step])
+    if reason <= 0:
+        raise ConvergenceError(
+            f"coupled Newton did not converge: {reason_name(reason)} after {its} iterations, "
+            f"|F| = {fnorm:.3e} (atol {newton.atol:.3e})",
+            result.history,
+        )
+    model.p.interpolate(model.u.sub(model.V.num_sub_spaces - 1))
+    model.p.x.scatter_forward()
+    log(f"coupled: newton {its:2d} its ({reason_name(reason)}, |F| = {fnorm:.2e})")
+    return result

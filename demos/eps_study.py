@@ -1,0 +1,108 @@
+# ---
+# jupyter:
+#   jupytext:
+#     text_representation:
+#       extension: .py
+#       format_name: light
+#       format_version: '1.5'
+# ---
+
+# # The regularisation: a study of ε
+#
+# Coulomb friction makes the problem a variational inequality (18): the friction functional
+# $j(\mathbf u) = \mu \int_\Omega p\,|u^1 - u^2|\,dx$ is not differentiable where the layers
+# stick.  The paper replaces $|x|$ by
+#
+# $$\rho_\varepsilon(x) = \begin{cases} |x| - \varepsilon/2 & |x| > \varepsilon,\\
+# |x|^2/(2\varepsilon) & |x| \le \varepsilon, \end{cases} \qquad (21)$$
+#
+# whose gradient $x/\max(|x|, \varepsilon)$ is a stiff linear spring of stiffness
+# $\mu p/\varepsilon$ below $\varepsilon$: a sticking point creeps by up to $\varepsilon$
+# instead of not moving at all.  This demo shows how the answer depends on $\varepsilon$, from
+# $10^{-3}$ down to $10^{-7}$ mm, on the stick/slip plate (`paper-slip`, $\eta = 1.87$ MPa)
+# for $\theta = 0°, 30°, 45°$:
+#
+# * the slip zone $\{|\bar{\mathbf u}| \ge \varepsilon\}$, through its area fraction,
+# * the dissipation $D = \int_\Omega \mu\,p\,|\bar{\mathbf u}|\,dx$,
+# * the reaction $R_x$ of the pulled edge $\Gamma_1$.
+#
+# Run it with `python3 demos/eps_study.py`, `mpirun -n 2 python3 demos/eps_study.py` or
+# `./warpweft demo eps_study [--np 2]`.  With `CI` set it uses a 12 × 6 mesh and few values.
+
+# +
+import argparse
+import os
+from pathlib import Path
+
+from mpi4py import MPI
+
+from solver import config, figures, outputs, studies
+
+comm = MPI.COMM_WORLD
+CI = bool(os.environ.get("CI"))
+parser = argparse.ArgumentParser()
+parser.add_argument("--out", default="results/demos/eps_study", help="output folder")
+args, _ = parser.parse_known_args()
+
+if CI:
+    cfg = config.load("paper-slip").with_overrides({"plate.nx": 12, "plate.ny": 6})
+    THETAS, EPSS = (30.0,), (1e-3, 1e-5, 1e-7)
+else:
+    cfg = config.load("paper-slip")
+    THETAS, EPSS = (0.0, 30.0, 45.0), (1e-3, 1e-4, 1e-5, 1e-6, 1e-7)
+
+
+def say(*text) -> None:
+    if comm.rank == 0:
+        print(*text, flush=True)
+
+
+# -
+
+# ## The sweep
+#
+# $\varepsilon$ is a `fem.Constant` of the forms: one compiled model serves all values.  The
+# smaller $\varepsilon$, the sharper the kink of $\rho_\varepsilon$ and the more Newton steps
+# are needed (about 150 at $10^{-7}$ on the paper's mesh, against 15 at $10^{-3}$).  When the
+# line search on $|F|$ stalls, `studies.Sweep` repeats the solve with the energy $\Pi$ as
+# the merit function, which for the convex reduced problem keeps decreasing.
+
+# +
+folder = outputs.OutputDir(args.out, comm)
+sweep = studies.Sweep(cfg, comm=comm, quiet=False)
+rows = studies.eps_study(sweep, THETAS, EPSS)
+sweep.close()
+# -
+
+# ## The results
+
+# +
+figures.on_rank0(comm, figures.eps_study_plot, rows, folder.tmp / "eps_study.png")
+folder.write_json("eps_study.json", {"rows": rows})
+folder.commit()
+say(f"{'theta':>5} {'eps [mm]':>9} {'slip area':>9} {'dissipation [N mm]':>18} {'Rx [N]':>12}")
+for r in rows:
+    say(
+        f"{r['theta']:5g} {r['eps']:9.0e} {100 * r['slip_area_fraction']:8.2f}% "
+        f"{r['friction_dissipation']:18.6g} {r['reaction_x']:12.6f}"
+    )
+for theta in THETAS:
+    rs = sorted((r for r in rows if r["theta"] == theta), key=lambda r: -r["eps"])
+    for a, b in zip(rs, rs[1:], strict=False):
+        say(
+            f"theta = {theta:g}: eps {a['eps']:.0e} -> {b['eps']:.0e}: "
+            f"Rx changes by {b['reaction_x'] - a['reaction_x']:+.3e} N, "
+            f"D by {b['friction_dissipation'] - a['friction_dissipation']:+.3e} N mm"
+        )
+say(f"results in {Path(args.out)}/ (eps_study.png, eps_study.json)")
+# -
+
+# ## Reading the plot
+#
+# Where the plate slides, the answer converges as $\varepsilon \to 0$: the regularised
+# functional differs from $j$ by at most $\mu\,p\,\varepsilon/2$ per unit area, so the
+# dissipation and the reaction change by $O(\varepsilon)$, and the slip zone settles to a
+# limit.  Where it sticks everywhere ($\theta = 0°$ at this $\eta$), the "dissipation" is
+# the creep of the spring, proportional to $\varepsilon$, and vanishes with it.  The
+# printed $\varepsilon = 10^{-5}$ mm is small enough: below it, the figures of merit no longer
+# change in their first three digits.

@@ -1,0 +1,124 @@
+# ---
+# jupyter:
+#   jupytext:
+#     text_representation:
+#       extension: .py
+#       format_name: light
+#       format_version: '1.5'
+# ---
+
+# # Where sliding starts: a study of the initial contact pressure η
+#
+# The paper prints $\eta = 1870$ MPa, at which its plate sticks everywhere; its Figures 7 and
+# 10 show sliding zones, which appear for $\eta$ a thousand times smaller.  This demo follows
+# the plate of §5.3 (clamped at $x_1 = 0$, pulled by 5 mm at $x_1 = L$) from high to low
+# $\eta$, for the fibre angles $\theta = 0°, 30°, 45°$, and finds the $\eta^*(\theta)$ below
+# which the layers start to slide.
+#
+# Run it with `python3 demos/eta_study.py`, `mpirun -n 2 python3 demos/eta_study.py` or
+# `./warpweft demo eta_study [--np 2]`.  With `CI` set it uses a 12 × 6 mesh and few values.
+#
+# ## What is measured
+#
+# Coulomb's law (7)–(8) lets a point slide when the interlayer shear reaches $\mu p$, and
+# $p = \frac{\eta}{2}(2 + \varepsilon'_{11}(u^1) + \varepsilon'_{22}(u^2))$ (eq. 13) scales with
+# $\eta$.  With the regularisation $\rho_\varepsilon$ (eq. 21) a point *slides* where
+# $|u^1 - u^2| \ge \varepsilon$.  For each $\eta$ we report
+#
+# * the slip-area fraction $\;|\{x : |\bar{\mathbf u}(x)| \ge \varepsilon\}| \,/\, |\Omega|$,
+# * the friction dissipation $\;D = \int_\Omega \mu\, p\, |\bar{\mathbf u}|\,dx$ (N·mm).
+#
+# While everything sticks, $|\bar{\mathbf u}| < \varepsilon$ and $D = O(\mu\eta\varepsilon
+# |\Omega|)$ is a regularisation artefact; once the plate slides, $D$ jumps by orders of
+# magnitude.
+
+# +
+import argparse
+import json
+import os
+from pathlib import Path
+
+import numpy as np
+from mpi4py import MPI
+
+from solver import config, figures, outputs, studies
+
+comm = MPI.COMM_WORLD
+CI = bool(os.environ.get("CI"))
+parser = argparse.ArgumentParser()
+parser.add_argument("--out", default="results/demos/eta_study", help="output folder")
+args, _ = parser.parse_known_args()
+
+if CI:
+    cfg = config.load("paper").with_overrides({"plate.nx": 12, "plate.ny": 6})
+    THETAS, ETAS, BISECTIONS = (0.0, 45.0), (0.3, 1.87, 1870.0), 2
+else:
+    cfg = config.load("paper")
+    THETAS = (0.0, 30.0, 45.0)
+    ETAS = tuple(np.round(np.geomspace(0.1, 100.0, 13), 4)) + (1870.0,)
+    BISECTIONS = 6
+
+
+def say(*text) -> None:
+    if comm.rank == 0:
+        print(*text, flush=True)
+
+
+# -
+
+# ## The sweep
+#
+# One mesh and one compiled model serve every solve: $\theta$ and $\eta$ are `fem.Constant`s
+# of the forms (`studies.Sweep`).  Every solve starts from $\mathbf u = 0$ and $p^1 = \eta$.
+
+# +
+folder = outputs.OutputDir(args.out, comm)
+sweep = studies.Sweep(cfg, comm=comm, quiet=False)
+rows = studies.eta_study(sweep, THETAS, ETAS)
+# -
+
+# ## The onset of sliding
+#
+# Between the smallest $\eta$ that sticks and the next one, which slides, a bisection in
+# $\log\eta$ narrows $\eta^*(\theta)$ down.
+
+# +
+onsets = {}
+for theta in THETAS:
+    bracket = studies.onset_bracket(rows, theta)
+    if bracket is None:
+        say(f"theta = {theta:g} deg: no change from stick to slip in the range of eta")
+        continue
+    onsets[theta] = studies.sliding_onset(
+        sweep, theta, sticks=bracket[0], slides=bracket[1], steps=BISECTIONS
+    )
+    say(
+        f"theta = {theta:g} deg: sliding starts below eta* = {onsets[theta]:.4g} MPa "
+        f"(between {bracket[1]:g} and {bracket[0]:g})"
+    )
+sweep.close()
+# -
+
+# ## The plot
+
+# +
+figures.on_rank0(comm, figures.eta_study_plot, rows, folder.tmp / "eta_study.png", onsets=onsets)
+folder.write_json("eta_study.json", {"rows": rows, "sliding_onset_MPa": onsets})
+folder.commit()
+say(f"{'theta':>5} {'eta [MPa]':>10} {'slip area':>9} {'dissipation [N mm]':>18}")
+for r in rows:
+    say(
+        f"{r['theta']:5g} {r['eta']:10.4g} {100 * r['slip_area_fraction']:8.2f}% "
+        f"{r['friction_dissipation']:18.4g}"
+    )
+say(f"results in {Path(args.out)}/ (eta_study.png, eta_study.json)")
+# -
+
+# ## Reading the plot
+#
+# For each angle the slip area is zero down to $\eta^*$ and then grows as $\eta$ decreases;
+# the dissipation leaves its regularisation floor at the same $\eta^*$.  The fibres at
+# $\theta = 30°$ and $45°$ shear the layers against each other more than at $\theta = 0°$,
+# where the weft fibres carry the pull: sliding starts at a higher pressure there.  The
+# printed $\eta = 1870$ MPa lies three orders of magnitude above every $\eta^*$, which is why
+# the `paper` case sticks and why the `paper-slip` case reads $\eta$ as 1.87 MPa.

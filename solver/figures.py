@@ -1,0 +1,769 @@
+"""The paper's figures, rendered with pyvista (and matplotlib for labelled contours and plots).
+
+Under MPI the solution is gathered to rank 0 and drawn there only; the gathered nodes and cells
+are put in a canonical order (by coordinates), so that the pictures do not depend on the number
+of ranks.  Debian's VTK renders off-screen through X: :func:`display` starts a private Xvfb
+(``pyvista.start_xvfb`` leaves orphans and ``xvfb-run`` needs xauth) and stops it at exit.
+
+Every field picture returns the colour-bar range it used, ``{file name: (low, high)}``: the
+field's minimum and maximum, as in summary.json.
+"""
+
+from __future__ import annotations
+
+import atexit
+import contextlib
+import ctypes
+import os
+import signal
+import subprocess
+import time
+from collections.abc import Iterator, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from mpi4py import MPI
+
+VTK_TRIANGLE, VTK_QUAD = 5, 9
+WINDOW = (1600, 1000)
+FONT = "/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf"  # has θ, η, ε, φ, ¹, ²
+LAYER_COLOURS = ("#1f4e9c", "#c0392b")  # layer 1 (weft) blue, layer 2 (warp) red
+STICK_COLOUR, SLIP_COLOUR = "#dcdcdc", "#f5a623"
+
+Ranges = dict[str, tuple[float, float]]
+
+
+# --- a private X server ---------------------------------------------------------------------
+
+_xvfb: subprocess.Popen | None = None
+
+
+def _die_with_parent() -> None:  # pragma: no cover - runs in the child
+    """Ask Linux to SIGTERM the child when this process dies, even by SIGKILL."""
+    with contextlib.suppress(Exception):
+        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
+
+
+def _stop_xvfb() -> None:
+    global _xvfb
+    if _xvfb is not None and _xvfb.poll() is None:
+        _xvfb.terminate()
+        try:
+            _xvfb.wait(timeout=5)
+        except subprocess.TimeoutExpired:
+            _xvfb.kill()
+            _xvfb.wait()
+    _xvfb = None
+
+
+def display() -> str:
+    """A usable X display for off-screen rendering: $DISPLAY if it answers, else our own Xvfb."""
+    global _xvfb
+    current = os.environ.get("DISPLAY", "")
+    if _xvfb is not None and _xvfb.poll() is None:
+        return current
+    if current.startswith(":") and Path(f"/tmp/.X11-unix/X{current[1:].split('.')[0]}").exists():
+        return current
+    for n in range(90, 400):
+        if Path(f"/tmp/.X{n}-lock").exists() or Path(f"/tmp/.X11-unix/X{n}").exists():
+            continue
+        proc = subprocess.Popen(
+            ["Xvfb", f":{n}", "-screen", "0", "1600x1200x24", "-nolisten", "tcp"],
+            stdin=subprocess.DEVNULL,
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+            preexec_fn=_die_with_parent,
+        )
+        deadline = time.monotonic() + 10.0
+        while proc.poll() is None and time.monotonic() < deadline:
+            if Path(f"/tmp/.X11-unix/X{n}").exists():
+                _xvfb = proc
+                atexit.register(_stop_xvfb)
+                os.environ["DISPLAY"] = f":{n}"
+                return os.environ["DISPLAY"]
+            time.sleep(0.05)
+        if proc.poll() is None:  # never came up: give up on this number
+            proc.kill()
+            proc.wait()
+    raise RuntimeError("no X display for off-screen rendering: Xvfb did not start")
+
+
+# --- the solution, gathered on rank 0 ---------------------------------------------------------
+
+
+@dataclass
+class Gathered:
+    """A solution on rank 0: nodes and cells in canonical order, nodal u¹, u², cell p and φ."""
+
+    points: np.ndarray  # (n, 2) mm
+    cells: np.ndarray  # (m, k) node indices, VTK order (counter-clockwise)
+    u1: np.ndarray  # (n, 2) mm
+    u2: np.ndarray  # (n, 2) mm
+    p: np.ndarray  # (m,) MPa, DG0
+    phi: np.ndarray  # (m,) degrees, DG0
+    theta: float  # degrees
+    eta: float
+    mu: float
+    eps: float
+    clamped: np.ndarray  # node indices on x = 0
+    loaded: np.ndarray  # node indices on x = L
+
+    @property
+    def slip(self) -> np.ndarray:
+        """|u¹ − u²| at the nodes."""
+        return np.linalg.norm(self.u1 - self.u2, axis=1)
+
+    @property
+    def sliding(self) -> np.ndarray:
+        """1 where |u¹ − u²| ≥ ε (the slip indicator of fields.xdmf), else 0."""
+        return (self.slip >= self.eps).astype(float)
+
+    @property
+    def cell_type(self) -> int:
+        return VTK_QUAD if self.cells.shape[1] == 4 else VTK_TRIANGLE
+
+    def nodal(self, cell_values: np.ndarray) -> np.ndarray:
+        """A cell field averaged onto the nodes (mean over the cells around each node)."""
+        total = np.zeros(len(self.points))
+        count = np.zeros(len(self.points))
+        for j in range(self.cells.shape[1]):
+            np.add.at(total, self.cells[:, j], cell_values)
+            np.add.at(count, self.cells[:, j], 1.0)
+        return total / np.maximum(count, 1.0)
+
+
+def gather(model) -> Gathered | None:
+    """Collect the solution of ``model`` on rank 0 (None on the other ranks)."""
+    from dolfinx import plot
+
+    from .outputs import interpolate, shear_angle_field
+
+    comm = model.mesh.comm
+    W, Q = model.W, model.p.function_space
+    u1 = interpolate(W, model.u1, "u1")
+    u2 = interpolate(W, model.u2, "u2")
+    phi = shear_angle_field(model)
+    topology, _, x = plot.vtk_mesh(W)  # owned cells, VTK node order, local node numbers
+    imap = W.dofmap.index_map
+    n_owned = imap.size_local
+    gid = imap.local_to_global(np.arange(n_owned + imap.num_ghosts, dtype=np.int32))
+    k = W.dofmap.dof_layout.num_dofs
+    local_cells = topology.reshape(-1, k + 1)[:, 1:]
+    n_cells = model.mesh.topology.index_map(2).size_local
+    cell_dofs = Q.dofmap.list[:n_cells, 0]
+    mine = (
+        gid[:n_owned],
+        x[:n_owned, :2],
+        u1.x.array.reshape(-1, 2)[:n_owned],
+        u2.x.array.reshape(-1, 2)[:n_owned],
+        gid[local_cells],
+        model.p.x.array[cell_dofs],
+        phi.x.array[cell_dofs],
+    )
+    parts = comm.gather(mine, root=0)
+    if comm.rank != 0:
+        return None
+    ids, xs, a1, a2, cells, p, ph = (np.concatenate(c) for c in zip(*parts, strict=True))
+    n = imap.size_global
+    points, v1, v2 = np.empty((n, 2)), np.empty((n, 2)), np.empty((n, 2))
+    points[ids], v1[ids], v2[ids] = xs, a1, a2
+    # canonical order: nodes by (y, x), cells by their centres
+    size = np.ptp(points, axis=0).max()
+    key = np.round(points / size, 9)
+    order = np.lexsort((key[:, 0], key[:, 1]))
+    rank_of = np.empty(n, dtype=np.int64)
+    rank_of[order] = np.arange(n)
+    points, v1, v2 = points[order], v1[order], v2[order]
+    cells = rank_of[cells]
+    centre = np.round(points[cells].mean(axis=1) / size, 9)
+    corder = np.lexsort((centre[:, 0], centre[:, 1]))
+    xmin, xmax = points[:, 0].min(), points[:, 0].max()
+    tol = 1e-9 * size
+    prm = model.params
+    return Gathered(
+        points=points,
+        cells=cells[corder],
+        u1=v1,
+        u2=v2,
+        p=p[corder],
+        phi=ph[corder],
+        theta=float(np.degrees(prm.theta.value)),
+        eta=float(prm.eta.value),
+        mu=float(prm.mu.value),
+        eps=float(prm.eps.value),
+        clamped=np.flatnonzero(np.abs(points[:, 0] - xmin) < tol),
+        loaded=np.flatnonzero(np.abs(points[:, 0] - xmax) < tol),
+    )
+
+
+# --- pyvista helpers --------------------------------------------------------------------------
+
+
+def _pv():
+    import pyvista
+
+    display()
+    pyvista.OFF_SCREEN = True
+    return pyvista
+
+
+def _grid(data: Gathered, displacement: np.ndarray | None = None, z: np.ndarray | None = None):
+    pv = _pv()
+    xyz = np.zeros((len(data.points), 3))
+    xyz[:, :2] = data.points if displacement is None else data.points + displacement
+    if z is not None:
+        xyz[:, 2] = z
+    k = data.cells.shape[1]
+    cells = np.hstack([np.full((len(data.cells), 1), k), data.cells]).ravel()
+    types = np.full(len(data.cells), data.cell_type, dtype=np.uint8)  # VTK_QUAD, not 70
+    return pv.UnstructuredGrid(cells, types, xyz)
+
+
+def _font() -> str | None:
+    return FONT if Path(FONT).is_file() else None
+
+
+def _plotter():
+    pv = _pv()
+    pl = pv.Plotter(off_screen=True, window_size=list(WINDOW))
+    pl.set_background("white")
+    pl.enable_anti_aliasing("ssaa")  # msaa leaves the quads' diagonals as faint seams
+    return pl
+
+
+def _text(pl, text: str, *, position: Any = "upper_left", size: int = 14) -> None:
+    pl.add_text(text, position=position, font_size=size, color="black", font_file=_font())
+
+
+def _bar(title: str) -> dict[str, Any]:
+    return {
+        "title": title,
+        "color": "black",
+        "vertical": True,
+        "position_x": 0.87,
+        "position_y": 0.15,
+        "height": 0.7,
+        "width": 0.06,
+        "n_labels": 6,
+        "fmt": "%.5g",
+        "title_font_size": 18,
+        "label_font_size": 16,
+    }
+
+
+def _unicode_bar(pl) -> None:
+    """Scalar-bar titles in DejaVu Sans, which has the Greek letters."""
+    import vtk
+
+    font = _font()
+    if font is None:
+        return
+    for bar in pl.scalar_bars.values():
+        for prop in (bar.GetTitleTextProperty(), bar.GetLabelTextProperty()):
+            prop.SetFontFamily(vtk.VTK_FONT_FILE)
+            prop.SetFontFile(font)
+
+
+def _clim(lo: float, hi: float) -> tuple[float, float]:
+    """The colour range to draw (a constant field still needs a non-empty one)."""
+    if hi > lo:
+        return lo, hi
+    pad = max(abs(lo), 1.0) * 1e-12
+    return lo - pad, hi + pad
+
+
+def _plan_view(pl, points: np.ndarray, *, bar: bool = True) -> None:
+    """Look down on the plate, filling the window (left of the colour bar, if there is one)."""
+    pl.view_xy()
+    pl.camera.parallel_projection = True
+    lo, hi = points.min(axis=0), points.max(axis=0)
+    centre, extent = 0.5 * (lo + hi), np.maximum(hi - lo, 1e-12)
+    width = 0.78 if bar else 0.90  # fractions of the window
+    middle = 0.44 if bar else 0.50
+    px = min(width * WINDOW[0] / extent[0], 0.68 * WINDOW[1] / extent[1])  # pixels per mm
+    focal_x = centre[0] + (0.5 - middle) * WINDOW[0] / px
+    pl.camera.focal_point = (focal_x, centre[1], 0.0)
+    pl.camera.position = (focal_x, centre[1], 10 * extent.max())
+    pl.camera.up = (0.0, 1.0, 0.0)
+    pl.camera.parallel_scale = 0.5 * WINDOW[1] / px
+
+
+def _save(pl, path: Path) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    pl.screenshot(str(path))
+    pl.close()
+
+
+def _title(data: Gathered, case: str) -> str:
+    return (
+        f"θ = {data.theta:g}°, η = {data.eta:g} MPa, μ = {data.mu:g}, ε = {data.eps:g} mm"
+        f"  ({case})"
+    )
+
+
+# --- the pictures -----------------------------------------------------------------------------
+
+
+def mesh_picture(data: Gathered, path: Path) -> None:
+    """Figure 3: the undeformed mesh, with the clamped and the loaded edges."""
+    pl = _plotter()
+    pl.add_mesh(
+        _grid(data), color="#f4f1e8", show_edges=True, edge_color="black", line_width=1,
+        lighting=False,
+    )
+    pv = _pv()
+    for nodes, colour in ((data.clamped, "#1f4e9c"), (data.loaded, "#c0392b")):
+        line = np.zeros((len(nodes), 3))
+        line[:, :2] = data.points[nodes][np.argsort(data.points[nodes, 1])]
+        pl.add_mesh(pv.lines_from_points(line), color=colour, line_width=7)
+    kind = "quadrilaterals (Q1)" if data.cell_type == VTK_QUAD else "triangles (P1)"
+    _text(pl, f"Undeformed mesh: {len(data.cells)} {kind}, {len(data.points)} nodes")
+    lx, ly = data.points.max(axis=0)
+    _text(pl, "blue: clamped edge Γ₀ (x = 0)    red: loaded edge Γ₁ (x = L, u = (5, 0) mm)",
+          position="lower_left", size=12)
+    _text(pl, f"L = {lx:g} mm, W = {ly:g} mm", position="upper_right", size=12)
+    _plan_view(pl, data.points, bar=False)
+    _save(pl, path)
+
+
+def magnification(data: Gathered) -> tuple[float, float]:
+    """(M, M_slip): the mean displacement is drawn ×M, the slip u¹ − u² ×M_slip ≥ M.
+
+    M makes the largest displacement 15 % of the plate size.  Where the layers slide, M_slip
+    makes the largest slip 70 % of a cell, so that the two meshes separate visibly ("duplicated
+    lines"), but no more than keeps a sticking slip (< ε) below 2 % of a cell, invisible."""
+    size = np.ptp(data.points, axis=0).max()
+    mean = 0.5 * (data.u1 + data.u2)
+    umax = np.linalg.norm(mean, axis=1).max()
+    m = _round_factor(0.15 * size / umax) if umax > 0 else 1.0
+    smax = data.slip.max()
+    if smax < data.eps:  # no sliding: the meshes coincide, nothing to separate
+        return m, m
+    h = np.sqrt(np.ptp(data.points[:, 0]) * np.ptp(data.points[:, 1]) / len(data.cells))
+    return m, max(m, _round_factor(min(0.7 * h / smax, 0.02 * h / data.eps)))
+
+
+def _round_factor(x: float) -> float:
+    """Down to 1, 2 or 5 times a power of ten."""
+    e = np.floor(np.log10(x))
+    for f in (5.0, 2.0, 1.0):
+        if f * 10**e <= x:
+            return float(f * 10**e)
+    return float(10**e)
+
+
+def deformed_picture(data: Gathered, path: Path, *, case: str) -> tuple[float, float]:
+    """Figures 4, 7, 10: both layers' deformed meshes overlaid, over a fill of the slip
+    indicator.  Returns the indicator's range."""
+    m, ms = magnification(data)
+    mean = 0.5 * (data.u1 + data.u2)
+    half = 0.5 * (data.u1 - data.u2)
+    pl = _plotter()
+    fill = _grid(data, m * mean)
+    fill.point_data["sliding"] = data.sliding
+    pl.add_mesh(
+        fill,
+        scalars="sliding",
+        cmap=[STICK_COLOUR, SLIP_COLOUR],
+        clim=(0.0, 1.0),
+        n_colors=2,
+        show_scalar_bar=False,
+        interpolate_before_map=True,  # a sharp edge where the indicator crosses 1/2
+        lighting=False,
+    )
+    for sign, colour in ((1.0, LAYER_COLOURS[0]), (-1.0, LAYER_COLOURS[1])):
+        layer = _grid(data, m * mean + sign * ms * half)
+        layer.points[:, 2] = 0.01 * (1 + sign)  # both above the fill
+        pl.add_mesh(layer.extract_all_edges(), color=colour, line_width=2.5)
+    outline = _grid(data).extract_feature_edges(
+        boundary_edges=True, feature_edges=False, manifold_edges=False
+    )
+    pl.add_mesh(outline, color="#888888", line_width=1, opacity=0.6)
+    _text(pl, "Deformed layers  " + _title(data, case))
+    frac = float(data.sliding.mean())
+    if ms > m:
+        scale = (
+            f"displacements ×{m:g}, and the slip u¹ − u² ×{ms:g}, so that the sliding zones "
+            "show as duplicated lines"
+        )
+    else:
+        scale = f"displacements ×{m:g}; the two meshes coincide: no sliding"
+    _text(
+        pl,
+        "blue: layer 1 (weft) mesh    red: layer 2 (warp) mesh    grey line: undeformed plate\n"
+        f"orange fill: sliding, |u¹ − u²| ≥ ε ({100 * frac:.1f} % of the nodes)    "
+        "light grey fill: sticking\n" + scale,
+        position="lower_left",
+        size=12,
+    )
+    _plan_view(pl, np.vstack([data.points, data.points + m * mean]), bar=False)
+    _save(pl, path)
+    return float(data.sliding.min()), float(data.sliding.max())
+
+
+def pressure_surface_picture(data: Gathered, path: Path, *, case: str) -> tuple[float, float]:
+    """Figures 5, 8, 11: p as a surface, each cell at the height of its (DG0) value."""
+    lo, hi = float(data.p.min()), float(data.p.max())
+    size = np.ptp(data.points, axis=0).max()
+    relief = 0.25 * size / (hi - lo) if hi > lo else 0.0
+    z = relief * (data.nodal(data.p) - lo)
+    grid = _grid(data, z=z)
+    grid.cell_data["p [MPa]"] = data.p
+    pl = _plotter()
+    pl.add_mesh(
+        grid,
+        scalars="p [MPa]",
+        cmap="viridis",
+        clim=_clim(lo, hi),
+        show_edges=True,
+        edge_color="#333333",
+        line_width=0.5,
+        scalar_bar_args=_bar("p [MPa]"),
+    )
+    flat = _grid(data, z=np.full(len(data.points), -0.02 * size))
+    pl.add_mesh(flat.extract_all_edges(), color="#bbbbbb", line_width=0.5, opacity=0.5)
+    _unicode_bar(pl)
+    _text(pl, "Contact pressure p  " + _title(data, case))
+    _text(
+        pl,
+        f"surface: height ∝ p − p_min (nodal average of the cell values), colours: p per cell\n"
+        f"p from {lo:.6g} to {hi:.6g} MPa",
+        position="lower_left",
+        size=12,
+    )
+    # look from the front (x₂ < 0), above, slightly from the right; x₁ runs left to right
+    lo_xy, hi_xy = data.points.min(axis=0), data.points.max(axis=0)
+    centre = np.array([*(0.5 * (lo_xy + hi_xy)), 0.5 * z.max()])
+    direction = np.array([0.25, -1.0, 0.85])
+    pl.camera.focal_point = tuple(centre)
+    pl.camera.position = tuple(centre + 2.3 * size * direction / np.linalg.norm(direction))
+    pl.camera.up = (0.0, 0.0, 1.0)
+    pl.camera.view_angle = 24.0
+    pl.add_axes(xlabel="x1", ylabel="x2", zlabel="p", color="black")
+    _save(pl, path)
+    return lo, hi
+
+
+def pressure_contour_picture(data: Gathered, path: Path, *, case: str) -> tuple[float, float]:
+    """Figures 6, 9, 12: labelled contour lines of p (matplotlib: tricontour and clabel)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.tri import Triangulation
+
+    lo, hi = float(data.p.min()), float(data.p.max())
+    nodal = data.nodal(data.p)
+    tri = _triangles(data.cells)
+    fig, ax = plt.subplots(figsize=(12, 7.5), dpi=130)
+    t = Triangulation(data.points[:, 0], data.points[:, 1], tri)
+    norm = matplotlib.colors.Normalize(*_clim(lo, hi))
+    levels = np.linspace(nodal.min(), nodal.max(), 12)[1:-1]
+    if nodal.max() > nodal.min():
+        cs = ax.tricontour(t, nodal, levels=levels, cmap="viridis", norm=norm, linewidths=1.4)
+        ax.clabel(cs, fmt=_label_format(levels), fontsize=9, inline=True)
+    ax.plot(*_outline(data), color="black", linewidth=1)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x₁ [mm]")
+    ax.set_ylabel("x₂ [mm]")
+    ax.set_title(
+        "Contour lines of the contact pressure p [MPa]\n" + _title(data, case), fontsize=11
+    )
+    bar = fig.colorbar(matplotlib.cm.ScalarMappable(norm=norm, cmap="viridis"), ax=ax, shrink=0.8)
+    bar.set_label("p [MPa] (cell values: min to max)")
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path)
+    plt.close(fig)
+    return lo, hi
+
+
+def _label_format(levels: np.ndarray) -> str:
+    step = np.diff(levels).min() if len(levels) > 1 else abs(levels[0]) or 1.0
+    digits = max(0, int(np.ceil(-np.log10(step))) + 1)
+    return f"%.{digits}f"
+
+
+def _triangles(cells: np.ndarray) -> np.ndarray:
+    if cells.shape[1] == 3:
+        return cells
+    return np.vstack([cells[:, [0, 1, 2]], cells[:, [0, 2, 3]]])
+
+
+def _outline(data: Gathered) -> tuple[np.ndarray, np.ndarray]:
+    (x0, y0), (x1, y1) = data.points.min(axis=0), data.points.max(axis=0)
+    return np.array([x0, x1, x1, x0, x0]), np.array([y0, y0, y1, y1, y0])
+
+
+def slip_picture(data: Gathered, path: Path, *, case: str) -> tuple[float, float]:
+    """|u¹ − u²| with the stick/slip boundary |u¹ − u²| = ε drawn."""
+    slip = data.slip
+    lo, hi = float(slip.min()), float(slip.max())
+    grid = _grid(data)
+    grid.point_data["|u1 - u2| [mm]"] = slip
+    pl = _plotter()
+    pl.add_mesh(
+        grid,
+        scalars="|u1 - u2| [mm]",
+        cmap="magma",
+        clim=_clim(lo, hi),
+        scalar_bar_args=_bar("|u¹ − u²| [mm]"),
+        lighting=False,
+    )
+    pl.add_mesh(grid.extract_all_edges(), color="#777777", line_width=0.4, opacity=0.35)
+    if lo < data.eps <= hi:
+        boundary = grid.contour(isosurfaces=[data.eps], scalars="|u1 - u2| [mm]")
+        boundary.points[:, 2] = 0.02
+        pl.add_mesh(boundary, color="#00e5ff", line_width=4)
+        note = f"cyan line: the stick/slip boundary |u¹ − u²| = ε = {data.eps:g} mm"
+    else:
+        where = "everywhere" if hi < data.eps else "nowhere"
+        note = f"|u¹ − u²| < ε = {data.eps:g} mm {where}: no stick/slip boundary"
+    _unicode_bar(pl)
+    _text(pl, "Slip |u¹ − u²|  " + _title(data, case))
+    _text(pl, f"{note}\nmax slip {hi:.4g} mm", position="lower_left", size=12)
+    _plan_view(pl, data.points)
+    _save(pl, path)
+    return lo, hi
+
+
+def shear_angle_picture(data: Gathered, path: Path, *, case: str) -> tuple[float, float]:
+    """φ, the change of the angle between the warp and the weft yarns (DG0)."""
+    lo, hi = float(data.phi.min()), float(data.phi.max())
+    grid = _grid(data, 0.5 * (data.u1 + data.u2))
+    grid.cell_data["phi [deg]"] = data.phi
+    pl = _plotter()
+    pl.add_mesh(
+        grid,
+        scalars="phi [deg]",
+        cmap="coolwarm",
+        clim=_clim(lo, hi),
+        show_edges=True,
+        edge_color="#555555",
+        line_width=0.4,
+        scalar_bar_args=_bar("φ [deg]"),
+        lighting=False,
+    )
+    _unicode_bar(pl)
+    _text(pl, "Shear angle φ between warp and weft  " + _title(data, case))
+    _text(
+        pl,
+        f"φ = 90° − ∠(F¹a₁, F²a₂), per cell, on the mean deformed plate (true scale)\n"
+        f"φ from {lo:.4g}° to {hi:.4g}°",
+        position="lower_left",
+        size=12,
+    )
+    _plan_view(pl, data.points + 0.5 * (data.u1 + data.u2))
+    _save(pl, path)
+    return lo, hi
+
+
+def case_pictures(data: Gathered, out: Path, *, tag: str, case: str) -> Ranges:
+    """The five pictures of one solution; ``tag`` is e.g. ``theta30_slip``."""
+    out = Path(out)
+    ranges: Ranges = {}
+    for prefix, draw in (
+        ("deformed", deformed_picture),
+        ("pressure_surface", pressure_surface_picture),
+        ("pressure_contour", pressure_contour_picture),
+        ("slip", slip_picture),
+        ("shear_angle", shear_angle_picture),
+    ):
+        name = f"{prefix}_{tag}.png"
+        ranges[name] = draw(data, out / name, case=case)
+    return ranges
+
+
+def render(model, out: Path, *, tag: str, case: str, mesh: bool = False) -> Ranges:
+    """Gather ``model``'s solution and draw its pictures on rank 0; the ranges on every rank."""
+    comm = model.mesh.comm
+    data = gather(model)
+    ranges: Ranges | None = None
+    error = None
+    if comm.rank == 0:
+        try:
+            if mesh:
+                mesh_picture(data, Path(out) / "mesh.png")
+            ranges = case_pictures(data, out, tag=tag, case=case)
+        except Exception as err:  # every rank must learn of it, or they would wait forever
+            error = err
+    error, ranges = comm.bcast((None if error is None else repr(error), ranges), root=0)
+    if error is not None:
+        raise RuntimeError(f"rendering failed on rank 0: {error}")
+    return ranges
+
+
+# --- the studies' plots (matplotlib) ----------------------------------------------------------
+
+
+def eta_study_plot(rows: Sequence[dict[str, Any]], path: Path, *, onsets=None) -> None:
+    """Slip-area fraction and friction dissipation against η, one curve per θ."""
+    plt = _pyplot()
+    fig, (a, b) = plt.subplots(1, 2, figsize=(13, 5.2), dpi=130)
+    for theta, colour in zip(sorted({r["theta"] for r in rows}), _colours(), strict=False):
+        rs = sorted((r for r in rows if r["theta"] == theta), key=lambda r: r["eta"])
+        eta = [r["eta"] for r in rs]
+        a.semilogx(eta, [100 * r["slip_area_fraction"] for r in rs], "o-", color=colour,
+                   label=f"θ = {theta:g}°")
+        b.loglog(eta, [max(r["friction_dissipation"], 1e-300) for r in rs], "o-", color=colour,
+                 label=f"θ = {theta:g}°")
+        if onsets and onsets.get(theta):
+            a.axvline(onsets[theta], color=colour, linestyle=":", linewidth=1.2)
+    a.set_xlabel("η [MPa]")
+    a.set_ylabel("slip-area fraction [%]")
+    a.set_title("Where the layers slide (|u¹ − u²| ≥ ε)")
+    b.set_xlabel("η [MPa]")
+    b.set_ylabel("friction dissipation  ∫ μ p |u¹ − u²| dx  [N·mm]")
+    b.set_title("Frictional dissipation")
+    for ax in (a, b):
+        ax.grid(True, which="both", alpha=0.3)
+        ax.legend()
+    if onsets:
+        a.text(0.02, 0.02, "dotted: η below which sliding starts", transform=a.transAxes)
+    _finish(fig, path)
+
+
+def eps_study_plot(rows: Sequence[dict[str, Any]], path: Path) -> None:
+    """Slip-area fraction, dissipation and reaction against ε, one curve per θ."""
+    plt = _pyplot()
+    fig, axes = plt.subplots(1, 3, figsize=(16, 5), dpi=130)
+    keys = (
+        ("slip_area_fraction", 100.0, "slip-area fraction [%]"),
+        ("friction_dissipation", 1.0, "friction dissipation [N·mm]"),
+        ("reaction_x", 1.0, "reaction R_x at x = L [N]"),
+    )
+    for theta, colour in zip(sorted({r["theta"] for r in rows}), _colours(), strict=False):
+        rs = sorted((r for r in rows if r["theta"] == theta), key=lambda r: r["eps"])
+        eps = [r["eps"] for r in rs]
+        for ax, (key, scale, _) in zip(axes, keys, strict=True):
+            ax.semilogx(eps, [scale * r[key] for r in rs], "o-", color=colour,
+                        label=f"θ = {theta:g}°")
+    for ax, (_, _, label) in zip(axes, keys, strict=True):
+        ax.set_xlabel("ε [mm]")
+        ax.set_ylabel(label)
+        ax.grid(True, which="both", alpha=0.3)
+        ax.legend()
+        ax.ticklabel_format(axis="y", useOffset=False)
+    fig.suptitle("The regularisation ρ_ε (eq. 21) as ε → 0")
+    _finish(fig, path)
+
+
+def _pyplot():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _colours() -> Iterator[str]:
+    yield from ("#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b")
+
+
+def _finish(fig, path: Path) -> None:
+    import matplotlib.pyplot as plt
+
+    fig.tight_layout()
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path)
+    plt.close(fig)
+
+
+def on_rank0(comm: MPI.Comm, draw, *args, **kwargs) -> None:
+    """Call ``draw`` on rank 0 only; an error there is raised on every rank."""
+    error = None
+    if comm.rank == 0:
+        try:
+            draw(*args, **kwargs)
+        except Exception as err:
+            error = repr(err)
+    error = comm.bcast(error, root=0)
+    if error is not None:
+        raise RuntimeError(f"plotting failed on rank 0: {error}")
+
+
+# --- the gallery: every picture of the issue in one go ----------------------------------------
+
+THETAS = (0.0, 30.0, 45.0)
+ETAS_QUICK = (0.2, 0.5, 1.0, 1.87, 3.0, 5.0, 10.0, 100.0, 1870.0)
+EPSS = (1e-3, 1e-4, 1e-5, 1e-6, 1e-7)
+CASES = {"paper": "paper", "slip": "paper-slip"}  # picture tag -> shipped case
+FIGURES_FILE = "figures.json"
+
+
+def gallery(
+    out: str | Path,
+    *,
+    comm: MPI.Comm = MPI.COMM_WORLD,
+    overrides: dict[str, Any] | None = None,
+    thetas: Sequence[float] = THETAS,
+    etas: Sequence[float] = ETAS_QUICK,
+    epss: Sequence[float] = EPSS,
+    quiet: bool = False,
+) -> dict[str, Any]:
+    """Solve paper and paper-slip for each θ and draw all the pictures into ``out``, with the
+    η and ε studies; writes figures.json (colour ranges and figures of merit per picture).
+
+    One model serves every solve: θ and η are fem.Constant, so nothing is re-meshed or
+    recompiled.  paper and paper-slip differ in η (and their default θ) only (checked)."""
+    from . import config, outputs, studies
+
+    cfgs = {tag: config.load(name).with_overrides(overrides or {}) for tag, name in CASES.items()}
+    _check_same_but_eta(cfgs["paper"].data, cfgs["slip"].data)
+    log = (lambda m: None) if quiet or comm.rank else (lambda m: print(m, flush=True))
+    folder = outputs.OutputDir(out, comm)
+    record: dict[str, Any] = {"pictures": {}, "cases": {}}
+    try:
+        with studies.Sweep(cfgs["paper"], comm=comm, quiet=quiet) as sweep:
+            plate = cfgs["paper"]["plate"]
+            log(f"warpweft figures: {plate['nx']} x {plate['ny']} mesh, {comm.size} rank(s)")
+            for theta in thetas:
+                for tag, cfg in cfgs.items():
+                    row = sweep.solve(theta=theta, eta=cfg["contact"]["eta"])
+                    name = f"theta{theta:g}_{tag}"
+                    ranges = render(
+                        sweep.model, folder.tmp, tag=name, case=cfg.name, mesh=not record["cases"]
+                    )
+                    record["cases"][name] = row
+                    record["pictures"].update(
+                        {k: {"case": name, "range": list(v)} for k, v in ranges.items()}
+                    )
+            log("eta study")
+            eta_rows = studies.eta_study(sweep, thetas, etas)
+            onsets = {}
+            for theta in thetas:
+                bracket = studies.onset_bracket(eta_rows, theta)
+                if bracket is not None:
+                    onsets[theta] = studies.sliding_onset(
+                        sweep, theta, sticks=bracket[0], slides=bracket[1], steps=4
+                    )
+            on_rank0(comm, eta_study_plot, eta_rows, folder.tmp / "eta_study.png", onsets=onsets)
+            log("eps study")
+            eps_rows = studies.eps_study(sweep, thetas, epss, eta=cfgs["slip"]["contact"]["eta"])
+            on_rank0(comm, eps_study_plot, eps_rows, folder.tmp / "eps_study.png")
+        record["eta_study"] = {"rows": eta_rows, "sliding_onset": onsets}
+        record["eps_study"] = {"rows": eps_rows}
+        record["pictures"]["mesh.png"] = {}
+        record["pictures"]["eta_study.png"] = {}
+        record["pictures"]["eps_study.png"] = {}
+        folder.write_json(FIGURES_FILE, record)
+        folder.commit()
+    except BaseException:
+        folder.discard()
+        raise
+    return record
+
+
+def _check_same_but_eta(a: dict[str, Any], b: dict[str, Any]) -> None:
+    import copy
+
+    a, b = copy.deepcopy(a), copy.deepcopy(b)
+    for d in (a, b):
+        d["contact"].pop("eta")
+        d["material"].pop("theta")  # set for each picture
+        d.pop("case")
+    if a != b:
+        raise ValueError("the cases paper and paper-slip differ in more than eta and theta")

@@ -1,0 +1,222 @@
+"""Parameter studies: one mesh, one model, one Newton solver, solved again and again.
+
+θ, η, μ and ε enter the forms as ``fem.Constant``: a new value needs neither a new mesh nor a
+new compilation.  Every solve starts afresh from u = 0 and p¹ = η (§5.2, step 0), so a row does
+not depend on the order of the study.
+
+When Newton's line search on the |F| merit fails, the solve is repeated with the energy Π(u) as
+the merit (SNES objective): for frozen p the reduced problem minimises a convex energy, and at
+small ε the |F| merit stalls where Π still decreases (measured on the paper mesh, θ = 30°,
+η = 1.87: with |F| alone Newton fails at ε = 1e-6; with the fallback it converges to 1e-7).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable
+from typing import Any
+
+from dolfinx import fem
+from mpi4py import MPI
+
+from . import outputs, simulation
+from .config import Config
+from .solvers import NewtonSolver, outer_loop
+
+# small ε needs more Newton steps than the default 50 (about 200 at ε = 1e-7)
+STUDY_PETSC = {"snes_max_it": 300}
+
+# the figures of merit a study row keeps, besides the parameters
+ROW_KEYS = ("slip_area_fraction", "friction_dissipation", "max_slip", "elastic_energy")
+
+
+class Sweep:
+    """A model of ``cfg`` that can be solved for other values of θ, η, μ and ε."""
+
+    def __init__(
+        self,
+        cfg: Config,
+        *,
+        comm: MPI.Comm = MPI.COMM_WORLD,
+        petsc_options: dict[str, Any] | None = None,
+        quiet: bool = True,
+    ) -> None:
+        self.cfg = cfg
+        self.comm = comm
+        self.quiet = quiet
+        self.model = simulation.build_model(cfg, comm=comm)
+        model = self.model
+        options = {**STUDY_PETSC, **cfg["solver"]["petsc"], **(petsc_options or {})}
+        newtons = [
+            NewtonSolver(
+                model.residual,
+                model.jacobian,
+                model.u,
+                model.bcs,
+                options=options,
+                atol_factor=cfg["solver"]["atol_factor"],
+            )
+            for _ in range(2)
+        ]
+        energy = fem.form(model.energy)
+
+        def objective(snes, x) -> float:  # Π(u), the merit of the second line search
+            newtons[1]._copy_in(x)
+            return comm.allreduce(fem.assemble_scalar(energy), op=MPI.SUM)
+
+        newtons[1].snes.setObjective(objective)
+        self.newton = _Fallback(*newtons)
+        self.solves = 0
+
+    def __enter__(self) -> Sweep:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def close(self) -> None:
+        self.newton.destroy()
+
+    def _log(self, message: str) -> None:
+        if self.comm.rank == 0 and not self.quiet:
+            print(message, flush=True)
+
+    def solve(
+        self,
+        *,
+        theta: float | None = None,
+        eta: float | None = None,
+        mu: float | None = None,
+        eps: float | None = None,
+    ) -> dict[str, Any]:
+        """Solve with the given values (degrees, MPa, –, mm); the others are kept.  Returns
+        outputs.summarise() with the parameters, the iteration counts and ``reaction_x``."""
+        prm = self.model.params
+        if theta is not None:
+            prm.theta.value = math.radians(theta)
+        for constant, value in ((prm.eta, eta), (prm.mu, mu), (prm.eps, eps)):
+            if value is not None:
+                constant.value = value
+        result = self._outer()
+        self.solves += 1
+        summary = outputs.summarise(self.model)
+        row = {
+            "theta": math.degrees(float(prm.theta.value)),
+            "eta": float(prm.eta.value),
+            "mu": float(prm.mu.value),
+            "eps": float(prm.eps.value),
+            "outer_iterations": len(result.history),
+            "newton_iterations": result.newton_iterations,
+            "reaction_x": summary["reaction_right"]["x"],
+            **summary,
+        }
+        self._log(
+            f"  theta = {row['theta']:4g} deg, eta = {row['eta']:<9.4g} MPa, "
+            f"eps = {row['eps']:.0e} mm: slip area {100 * row['slip_area_fraction']:6.2f} %, "
+            f"dissipation {row['friction_dissipation']:.4g} N mm, Rx = {row['reaction_x']:.6g} N"
+            f"  ({len(result.history)} outer, {sum(result.newton_iterations)} Newton steps)"
+        )
+        return row
+
+    def _outer(self):
+        self.model.u.x.array[:] = 0.0
+        self.model.p.x.array[:] = self.model.params.eta.value  # p¹ = η
+        solver = self.cfg["solver"]
+        return outer_loop(
+            self.model,
+            self.newton,
+            tol=solver["outer_tol"],
+            max_outer=solver["max_outer"],
+            log=lambda _: None,
+        )
+
+
+class _Fallback:
+    """Newton with the |F| merit, and when that fails, again from the same u with the Π merit.
+
+    The |F| merit stalls at small ε; the Π merit stalls near the solution, where the energy
+    differences drown in round-off.  Each covers the other."""
+
+    def __init__(self, plain: NewtonSolver, energy: NewtonSolver) -> None:
+        self.plain, self.energy = plain, energy
+        self.last = plain
+
+    @property
+    def snes(self):
+        """The SNES of the last solve."""
+        return self.last.snes
+
+    @property
+    def atol(self) -> float | None:
+        return self.plain.atol
+
+    def solve(self) -> tuple[int, int, float]:
+        u = self.plain.u
+        start = u.x.array.copy()
+        self.last = self.plain
+        its, reason, fnorm = self.plain.solve()
+        if reason > 0:
+            return its, reason, fnorm
+        u.x.array[:] = start
+        u.x.scatter_forward()
+        if self.energy.atol is None:  # the same absolute tolerance as the first solver's
+            self.energy.atol = self.plain.atol
+            rtol, _, stol, max_it = self.energy.snes.getTolerances()
+            self.energy.snes.setTolerances(atol=self.plain.atol, rtol=rtol, stol=stol,
+                                           max_it=max_it)
+        self.last = self.energy
+        more, reason, fnorm = self.energy.solve()
+        return its + more, reason, fnorm
+
+    def destroy(self) -> None:
+        self.plain.destroy()
+        self.energy.destroy()
+
+
+def eta_study(sweep: Sweep, thetas: Iterable[float], etas: Iterable[float]) -> list[dict]:
+    """Rows of (θ, η, figures of merit)."""
+    rows = []
+    for theta in thetas:
+        for eta in sorted(etas, reverse=True):
+            rows.append(_row(sweep.solve(theta=theta, eta=eta)))
+    return rows
+
+
+def sliding_onset(
+    sweep: Sweep, theta: float, *, sticks: float, slides: float, steps: int = 8
+) -> float:
+    """The η below which some of the plate slides, by bisection in log η between an η at which
+    everything sticks and one at which something slides; the returned η slides."""
+    lo, hi = slides, sticks
+    for _ in range(steps):
+        mid = math.sqrt(lo * hi)
+        if sweep.solve(theta=theta, eta=mid)["slip_area_fraction"] > 0.0:
+            lo = mid
+        else:
+            hi = mid
+    return lo
+
+
+def eps_study(
+    sweep: Sweep, thetas: Iterable[float], epss: Iterable[float], *, eta: float | None = None
+) -> list[dict]:
+    """Rows of (θ, ε, figures of merit), at η = ``eta`` (default: the current value)."""
+    rows = []
+    for theta in thetas:
+        for eps in sorted(epss, reverse=True):
+            rows.append(_row(sweep.solve(theta=theta, eps=eps, eta=eta)))
+    return rows
+
+
+def onset_bracket(rows: Iterable[dict], theta: float) -> tuple[float, float] | None:
+    """(an η that sticks, the next smaller η that slides) from eta_study rows, or None."""
+    rs = sorted((r for r in rows if r["theta"] == theta), key=lambda r: r["eta"])
+    for low, high in zip(rs, rs[1:], strict=False):
+        if low["slip_area_fraction"] > 0.0 and high["slip_area_fraction"] == 0.0:
+            return high["eta"], low["eta"]
+    return None
+
+
+def _row(summary: dict[str, Any]) -> dict[str, Any]:
+    keys = ("theta", "eta", "mu", "eps", "reaction_x", "outer_iterations", *ROW_KEYS)
+    return {k: summary[k] for k in keys}

@@ -1,0 +1,263 @@
+"""The table of bad inputs (issue 7): each one gives exit code 2 and a single line on stderr
+that names the key or file and what is allowed, no traceback, and writes nothing: a folder
+holding an earlier run's results is left byte for byte as it was.
+
+Every row runs ``python3 -m solver run ...`` in a subprocess; bad input is refused before the
+mesh is built (or, for mesh files and PETSc options, before any result is written).
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import pytest
+from conftest import ROOT, cli
+
+from solver import config
+
+pytestmark = pytest.mark.serial_only
+
+BASE = (ROOT / "solver" / "cases" / "paper-slip.toml").read_text()
+SMALL = ("--nx", "4", "--ny", "2", "--quiet")
+
+
+# --- helpers ------------------------------------------------------------------------------------
+
+
+def edited(section: str, key: str, value: str, *, duplicate: bool = False) -> tuple[str, int]:
+    """paper-slip.toml with ``key = value`` in ``[section]`` (replacing the line, or added after
+    it with ``duplicate``, or after the header if absent); returns (text, its 1-based line)."""
+    lines = BASE.splitlines()
+    header = re.compile(rf"\[{re.escape(section)}\]\s*(#.*)?$")
+    start = next((i for i, line in enumerate(lines) if header.match(line)), None)
+    if start is None:
+        lines += ["", f"[{section}]"]
+        start = len(lines) - 1
+    at = start + 1
+    for i in range(start + 1, len(lines)):
+        if lines[i].startswith("["):
+            break
+        if re.match(rf"{re.escape(key)}\s*=", lines[i]):
+            at = i + 1 if duplicate else i
+            if not duplicate:
+                del lines[i]
+            break
+    lines.insert(at, f"{key} = {value}")
+    return "\n".join(lines) + "\n", at + 1
+
+
+def snapshot(folder: Path) -> dict[str, bytes]:
+    """Every file under ``folder`` (hidden ones too), by relative path, with its bytes."""
+    return {str(p.relative_to(folder)): p.read_bytes() for p in folder.rglob("*") if p.is_file()}
+
+
+def gmsh_mesh(path: Path, *, dim: int, groups: tuple[str, ...]) -> Path:
+    """A small .msh: the unit plate (dim 2) or a box (dim 3), with the named boundary groups."""
+    import gmsh
+
+    gmsh.initialize(interruptible=False)
+    try:
+        gmsh.option.setNumber("General.Terminal", 0)
+        gmsh.model.add("bad")
+        if dim == 2:
+            gmsh.model.occ.addRectangle(0, 0, 0, 10, 5)
+        else:
+            gmsh.model.occ.addBox(0, 0, 0, 10, 5, 1)
+        gmsh.model.occ.synchronize()
+        gmsh.model.addPhysicalGroup(dim, [1], name="plate")
+        curves = [t for _, t in gmsh.model.getEntities(dim - 1)]
+        for i, name in enumerate(groups):
+            gmsh.model.addPhysicalGroup(dim - 1, [curves[i]], name=name)
+        gmsh.option.setNumber("Mesh.MeshSizeMax", 2.5)
+        gmsh.model.mesh.generate(dim)
+        gmsh.write(str(path))
+    finally:
+        gmsh.finalize()
+    return path
+
+
+def _junk(path: Path) -> Path:
+    path.write_text("$MeshFormat\nnot a mesh\n")
+    return path
+
+
+@dataclass
+class Bad:
+    """A bad input: CLI args after ``run`` ({case} is the TOML file written from ``toml``,
+    {mesh} the mesh made by ``mesh``), and the phrases the one-line message must contain."""
+
+    args: tuple[str, ...]
+    expect: tuple[str, ...]
+    toml: str | None = None
+    mesh: object = None  # callable(tmp_path) -> Path
+    np: int = 1
+    extra: dict = field(default_factory=dict)
+
+
+def _toml(section: str, key: str, value: str, *expect: str, duplicate: bool = False) -> Bad:
+    text, _ = edited(section, key, value, duplicate=duplicate)
+    return Bad(("{case}", *SMALL), expect, toml=text)
+
+
+_dup_text, _dup_line = edited("contact", "eta", "2.0", duplicate=True)
+_syntax_text, _syntax_line = edited("contact", "mu", "= 0.3")
+
+BAD: dict[str, Bad] = {
+    # configuration values
+    "E1-not-a-number": _toml("material.layer1", "E1", '"lots"', "material.layer1.E1", "number"),
+    "eta-not-a-number-cli": Bad(("paper-slip", "--eta", "abc", *SMALL), ("--eta", "not a number")),
+    "mu-nan": _toml("contact", "mu", "nan", "contact.mu", "finite"),
+    "G12-inf": _toml("material.layer2", "G12", "inf", "material.layer2.G12", "finite"),
+    "eps-inf-cli": Bad(("paper-slip", "--eps", "inf", *SMALL), ("contact.eps", "finite")),
+    "theta-nan-cli": Bad(("paper-slip", "--theta", "nan", *SMALL), ("material.theta", "finite")),
+    "E2-zero": _toml("material.layer1", "E2", "0.0", "material.layer1.E2", "> 0"),
+    "G12-negative": _toml("material.layer2", "G12", "-1870.0", "material.layer2.G12", "> 0"),
+    "E1-negative": _toml("material.layer2", "E1", "-5200.0", "material.layer2.E1", "> 0"),
+    "stiffness-not-spd": _toml(
+        "material.layer1", "nu12", "2.0", "material.layer1", "not positive definite", "nu12^2"
+    ),
+    "mu-negative-cli": Bad(("paper-slip", "--mu", "-0.1", *SMALL), ("contact.mu", ">= 0")),
+    "eta-zero-cli": Bad(("paper-slip", "--eta", "0", *SMALL), ("contact.eta", "> 0")),
+    "eta-negative": _toml("contact", "eta", "-1.87", "contact.eta", "> 0"),
+    "eps-zero-cli": Bad(("paper-slip", "--eps", "0", *SMALL), ("contact.eps", "> 0")),
+    "eps-negative": _toml("contact", "eps", "-1e-5", "contact.eps", "> 0"),
+    "eps-above-plate": Bad(("paper-slip", "--eps", "1000", *SMALL), ("contact.eps", "plate size")),
+    "theta-abc-cli": Bad(("paper-slip", "--theta", "abc", *SMALL), ("--theta", "not a number")),
+    "theta-abc-toml": _toml("material", "theta", '"abc"', "material.theta", "number"),
+    "cell-unknown": _toml("plate", "cell", '"hexagon"', "plate.cell", "quadrilateral"),
+    # configuration structure
+    "unknown-key": _toml("contact", "etaa", "1.0", "unknown key 'contact.etaa'", "'contact.eta'"),
+    "unknown-section": _toml("plates", "nx", "3", "unknown key 'plates'", "'plate'"),
+    "duplicate-key": Bad(("{case}", *SMALL), ("syntax error", f"line {_dup_line}"), toml=_dup_text),
+    "syntax-error": Bad(
+        ("{case}", *SMALL), ("syntax error", f"line {_syntax_line}"), toml=_syntax_text
+    ),
+    "unknown-case": Bad(("papr", *SMALL), ("unknown case 'papr'", *config.known_cases())),
+    "missing-case-file": Bad(("/nonexistent/case.toml", *SMALL), ("case.toml", "not found")),
+    "stray-argument": Bad(("paper-slip", "stray", *SMALL), ("stray",)),
+    # meshes
+    "nx-zero-cli": Bad(("paper-slip", "--nx", "0", "--ny", "2"), ("--nx", ">= 1")),
+    "ny-negative-cli": Bad(("paper-slip", "--nx", "4", "--ny", "-3"), ("--ny", ">= 1")),
+    "nx-zero-toml": _toml("plate", "nx", "0", "plate.nx", ">= 1"),
+    "ny-negative-toml": _toml("plate", "ny", "-2", "plate.ny", ">= 1"),
+    "nx-not-integer": _toml("plate", "nx", "2.5", "plate.nx", "integer"),
+    "mesh-too-big": Bad(
+        ("paper-slip", "--nx", "100000", "--ny", "100000"), ("plate.nx", "GiB", "more than")
+    ),
+    "mesh-missing": Bad(
+        ("paper-slip", "--mesh", "/nonexistent/plate.msh"), ("plate.mesh_file", "not found")
+    ),
+    "mesh-unreadable": Bad(
+        ("paper-slip", "--mesh", "{mesh}"),
+        ("junk.msh", "cannot be read"),
+        mesh=lambda tmp: _junk(tmp / "junk.msh"),
+    ),
+    "mesh-without-groups": Bad(
+        ("paper-slip", "--mesh", "{mesh}", "--quiet"),
+        ("nogroups.msh", "loaded", "physical group"),
+        mesh=lambda tmp: gmsh_mesh(tmp / "nogroups.msh", dim=2, groups=("clamped",)),
+    ),
+    "mesh-3d": Bad(
+        ("paper-slip", "--mesh", "{mesh}", "--quiet"),
+        ("box.msh", "3D", "2D"),
+        mesh=lambda tmp: gmsh_mesh(tmp / "box.msh", dim=3, groups=("clamped", "loaded")),
+    ),
+    # output and invocation
+    "unknown-petsc-option": Bad(
+        ("paper-slip", *SMALL, "-snes_rtoll", "1e-8"), ("-snes_rtoll", "never used", "PETSc")
+    ),
+}
+
+# Under mpirun (--np 2): bad input found on rank 0 (the mesh), on every rank (the
+# configuration) and by PETSc after the first solve: still one line, exit 2, nothing written.
+BAD_NP2 = ("eta-negative", "mesh-without-groups", "unknown-petsc-option")
+
+
+@pytest.fixture(scope="module")
+def earlier(tmp_path_factory) -> tuple[Path, dict[str, bytes]]:
+    """A folder with a good run's results, and their bytes."""
+    out = tmp_path_factory.mktemp("earlier") / "results"
+    good = cli("run", "paper-slip", *SMALL, "--out", str(out))
+    assert good.returncode == 0, good.stderr
+    files = snapshot(out)
+    assert {"summary.json", "fields.xdmf", "fields.h5"} <= set(files)
+    return out, files
+
+
+def _run(bad: Bad, tmp_path: Path, out: Path, np: int = 1):
+    args = list(bad.args)
+    if bad.toml is not None:
+        case = tmp_path / "case.toml"
+        case.write_text(bad.toml)
+        args = [str(case) if a == "{case}" else a for a in args]
+    if bad.mesh is not None:
+        mesh = bad.mesh(tmp_path)
+        args = [str(mesh) if a == "{mesh}" else a for a in args]
+    if np > 1:
+        args += ["--np", str(np)]
+    return cli("run", *args, "--out", str(out), timeout=300)
+
+
+def _check_one_line(proc, expect: tuple[str, ...]) -> None:
+    assert proc.returncode == 2, (proc.returncode, proc.stderr)
+    assert "Traceback" not in proc.stderr
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1, proc.stderr
+    assert lines[0].startswith("warpweft: error: "), lines[0]
+    for phrase in expect:
+        assert phrase in lines[0], (phrase, lines[0])
+
+
+@pytest.mark.parametrize("name", list(BAD))
+def test_bad_input(name: str, tmp_path: Path, earlier) -> None:
+    out, before = earlier
+    proc = _run(BAD[name], tmp_path, out)
+    _check_one_line(proc, BAD[name].expect)
+    assert snapshot(out) == before  # nothing written, nothing removed, no .partial-* left
+
+
+@pytest.mark.parametrize("name", BAD_NP2)
+def test_bad_input_two_ranks(name: str, tmp_path: Path, earlier) -> None:
+    out, before = earlier
+    proc = _run(BAD[name], tmp_path, out, np=2)
+    _check_one_line(proc, BAD[name].expect)
+    assert snapshot(out) == before
+
+
+@pytest.mark.parametrize("name", ["eta-negative", "mesh-without-groups"])
+def test_bad_input_creates_no_folder(name: str, tmp_path: Path) -> None:
+    """Refused before meshing, or by the mesh reader: the named output folder never appears."""
+    out = tmp_path / "new" / "results"
+    proc = _run(BAD[name], tmp_path, out)
+    _check_one_line(proc, BAD[name].expect)
+    assert not (tmp_path / "new").exists()
+
+
+@pytest.mark.parametrize("sub", ["sub", "sub/deeper"])
+def test_output_folder_cannot_be_written(sub: str, tmp_path: Path) -> None:
+    """A folder under a regular file cannot be made, even by root."""
+    blocker = tmp_path / "file.txt"
+    blocker.write_text("a file, not a folder\n")
+    proc = cli("run", "paper-slip", *SMALL, "--out", str(blocker / sub))
+    _check_one_line(proc, ("output folder", "file.txt", "cannot be written"))
+    assert blocker.read_text() == "a file, not a folder\n"
+    proc = cli("run", "paper-slip", *SMALL, "--out", str(blocker))
+    _check_one_line(proc, ("output folder", "file.txt", "cannot be written"))
+
+
+def test_check_size_is_sane() -> None:
+    """The estimate passes the paper's mesh and a 1000 x 1000 one on this machine's memory,
+    and refuses what exceeds it, at the measured bytes per cell."""
+    from solver import mesh
+
+    limit = mesh.memory_limit()
+    assert limit is not None and limit > 2**30
+    mesh.check_size(34, 19)
+    n = int((limit / mesh.BYTES_PER_CELL) ** 0.5)
+    mesh.check_size(n - 1, n - 1)
+    with pytest.raises(config.InputError, match="plate.nx x plate.ny"):
+        mesh.check_size(n + 1, n + 1)
+    with pytest.raises(config.InputError, match="astronomical"):
+        mesh.check_size(10**40, 10**40)

@@ -1,0 +1,116 @@
+"""Exact (unregularised) friction, and the convergence of the regularised solutions to it.
+
+Both problems are solved on one mesh with the nodal (vertex) friction rule, so that they differ
+only by ε: at a stick point with |σ_T| < μp the regularised slip is ε|σ_T|/(μp), at a slip point
+the two laws agree; hence ‖u_ε − u‖ = O(ε) when the stick/slip partition is strict.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+import ufl
+from dolfinx import fem
+from mpi4py import MPI
+
+from conftest import cli
+from solver import config, outputs, simulation, solvers
+from solver.model import TwoLayerModel
+
+TIGHT = {"solver.outer_tol": 1e-12, "solver.atol_factor": 1e-12}
+SLIDING = {"plate.nx": 12, "plate.ny": 6, "material.theta": 30.0, "contact.eta": 0.187, **TIGHT}
+
+
+def _norm(comm: MPI.Comm, form: fem.Form) -> float:
+    return math.sqrt(comm.allreduce(fem.assemble_scalar(form), op=MPI.SUM))
+
+
+@pytest.fixture(scope="module")
+def epsilon_study():
+    """(ε, ‖u_ε − u‖/‖u‖, summary) for ε = 1e-3 … 1e-6, by continuation in ε."""
+    comm = MPI.COMM_WORLD
+    base = config.load("paper-slip").with_overrides(SLIDING)
+    plate = simulation.build_model(base).plate
+    exact = simulation.run(base.with_overrides({"contact.friction": "exact"}), plate=plate, quiet=True)
+    model = TwoLayerModel(plate, base.with_overrides({"contact.friction_quadrature": "vertex"}))
+    newton = solvers.NewtonSolver(
+        model.residual, model.jacobian, model.u, model.bcs, atol_factor=TIGHT["solver.atol_factor"]
+    )
+    e = exact.model
+    diff = fem.form(
+        (ufl.dot(model.u1 - e.u1, model.u1 - e.u1) + ufl.dot(model.u2 - e.u2, model.u2 - e.u2))
+        * model.dx
+    )
+    size = _norm(comm, fem.form((ufl.dot(e.u1, e.u1) + ufl.dot(e.u2, e.u2)) * model.dx))
+    rows = []
+    try:
+        for eps in (1e-3, 1e-4, 1e-5, 1e-6):
+            model.params.eps.value = eps
+            solvers.outer_loop(model, newton, tol=1e-12, max_outer=30, log=lambda _: None)
+            rows.append((eps, _norm(comm, diff) / size, outputs.summarise(model)))
+    finally:
+        newton.destroy()
+    return exact, rows
+
+
+def test_regularised_converges_to_exact_at_rate_one(epsilon_study) -> None:
+    exact, rows = epsilon_study
+    eps = np.array([r[0] for r in rows])
+    err = np.array([r[1] for r in rows])
+    rate = np.polyfit(np.log(eps), np.log(err), 1)[0]
+    assert rate == pytest.approx(1.0, abs=0.1)
+    assert np.all(np.diff(err) < 0)
+    # the figures of merit converge too: reaction, dissipation and the slip zone
+    rx = exact.summary["reaction_right"]["x"]
+    gaps = [abs(r[2]["reaction_right"]["x"] - rx) for r in rows]
+    assert np.all(np.diff(gaps) < 0)
+    diss = [abs(r[2]["friction_dissipation"] - exact.summary["friction_dissipation"]) for r in rows]
+    assert np.all(np.diff(diss) < 0)
+    assert rows[-1][2]["coulomb"]["slip_fraction"] == pytest.approx(
+        exact.summary["coulomb"]["slip_fraction"], abs=1e-12
+    )
+
+
+def test_exact_stick_is_exact(epsilon_study) -> None:
+    """Exact friction: ū = 0 at stick vertices to solver tolerance, not merely |ū| < ε."""
+    exact, rows = epsilon_study
+    c = exact.summary["coulomb"]
+    assert 0.0 < c["slip_fraction"] < 1.0
+    assert c["max_stick_slip"] < 1e-9 * exact.summary["max_slip"]
+    # the regularised stick zone slips by up to ε
+    assert rows[0][2]["coulomb"]["max_stick_slip"] > 1e3 * c["max_stick_slip"]
+
+
+def test_exact_rejects_gauss_quadrature() -> None:
+    with pytest.raises(config.InputError, match="friction_quadrature"):
+        config.load("paper-slip").with_overrides(
+            {"contact.friction": "exact", "contact.friction_quadrature": "gauss"}
+        )
+
+
+@pytest.mark.serial_only
+def test_cli_exact_reports_coulomb(tmp_path) -> None:
+    out = tmp_path / "exact"
+    proc = cli(
+        "run", "paper-slip", "--theta", "30", "--friction", "exact", "--nx", "12", "--ny", "6",
+        "--quiet", "--out", str(out),
+    )
+    assert proc.returncode == 0, proc.stderr
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["converged"]
+    assert summary["parameters"]["contact"]["friction"] == "exact"
+    assert set(summary["coulomb"]) >= {
+        "max_traction_ratio", "stick_fraction", "slip_fraction", "slip_misalignment"
+    }
+    assert summary["coulomb"]["max_traction_ratio"] <= 1.0 + summary["parameters"]["solver"]["outer_tol"]
+
+
+@pytest.mark.serial_only
+def test_cli_bad_friction_is_input_error(tmp_path) -> None:
+    proc = cli("run", "paper-slip", "--friction", "tresca", "--out", str(tmp_path / "x"))
+    assert proc.returncode == 2
+    assert proc.stderr.count("\n") == 1 and "--friction" in proc.stderr
+    assert not (tmp_path / "x").exists()

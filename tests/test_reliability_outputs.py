@@ -1,0 +1,125 @@
+"""The output folder's guarantees (issue 7), in process, serially and under ``mpirun -n 2``:
+a commit swaps one run's result set for the previous one, a failed run keeps no fields (or only
+``*.FAILED.*`` ones), bad input leaves nothing behind; and unknown PETSc options are detected.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import pytest
+from dolfinx import fem, io, mesh
+from mpi4py import MPI
+from petsc4py import PETSc
+
+from solver import outputs, simulation
+from solver.config import InputError
+
+
+@pytest.fixture
+def shared(tmp_path: Path, comm: MPI.Comm) -> Path:
+    """One folder for all ranks: rank 0's tmp_path."""
+    return Path(comm.bcast(str(tmp_path), root=0))
+
+
+def _listing(folder: Path, comm: MPI.Comm) -> list[str]:
+    comm.barrier()
+    return sorted(os.listdir(folder)) if folder.exists() else []
+
+
+def _field(comm: MPI.Comm) -> tuple[fem.Function, mesh.Mesh]:
+    domain = mesh.create_unit_square(comm, 4, 3, mesh.CellType.quadrilateral)
+    f = fem.Function(fem.functionspace(domain, ("Lagrange", 1)), name="x0")
+    f.interpolate(lambda x: x[0])
+    return f, domain
+
+
+def _earlier(folder: Path, comm: MPI.Comm, names: list[str]) -> None:
+    if comm.rank == 0:
+        folder.mkdir(parents=True, exist_ok=True)
+        for name in names:
+            (folder / name).write_text(f"earlier {name}\n")
+    comm.barrier()
+
+
+def test_commit_replaces_the_result_set(shared: Path, comm: MPI.Comm) -> None:
+    out = shared / "out"
+    _earlier(out, comm, ["summary.json", "fields.FAILED.xdmf", "fields.FAILED.h5", "notes.txt"])
+    f, domain = _field(comm)
+    od = outputs.OutputDir(out, comm)
+    od.write_fields([f], domain)
+    od.write_json(outputs.SUMMARY_FILE, {"converged": True})
+    od.commit()
+    # the stale failed fields are gone, the user's own file is kept, no .partial-* remains
+    assert _listing(out, comm) == ["fields.h5", "fields.xdmf", "notes.txt", "summary.json"]
+    with io.XDMFFile(comm, out / "fields.xdmf", "r") as xdmf:
+        back = xdmf.read_mesh()
+    cells = back.topology.index_map(2).size_global
+    assert cells == domain.topology.index_map(2).size_global == 12
+
+
+@pytest.mark.parametrize("keep", [False, True], ids=["dropped", "kept"])
+def test_failed_commit(shared: Path, comm: MPI.Comm, keep: bool) -> None:
+    """Fields written during a failed run (e.g. the series) never appear under their own name;
+    with keep_failed they become *.FAILED.xdmf, still readable (the HDF5 name rewritten)."""
+    out = shared / "out"
+    _earlier(out, comm, ["summary.json", "fields.xdmf", "fields.h5"])
+    f, domain = _field(comm)
+    od = outputs.OutputDir(out, comm)
+    od.write_fields([f], domain, name=outputs.SERIES_FILE)
+    od.write_json(outputs.SUMMARY_FILE, {"converged": False})
+    od.commit(failed=True, keep_failed=keep)
+    series_failed = outputs.failed_name(outputs.SERIES_FILE)
+    expected = ["summary.json"]
+    if keep:
+        expected += [series_failed, series_failed.replace(".xdmf", ".h5")]
+    assert _listing(out, comm) == sorted(expected)
+    if keep:
+        text = (out / series_failed).read_text()
+        assert "outer_iterations.FAILED.h5:" in text and "outer_iterations.h5:" not in text
+        with io.XDMFFile(comm, out / series_failed, "r") as xdmf:
+            back = xdmf.read_mesh()
+        assert back.topology.index_map(2).size_global == 12
+
+
+@pytest.mark.parametrize("depth", [1, 3])
+def test_discard_leaves_nothing(shared: Path, comm: MPI.Comm, depth: int) -> None:
+    """Bad input found after the folder was opened: the folders this run created go too."""
+    top = shared / "new"
+    out = top.joinpath(*["sub"] * (depth - 1)) if depth > 1 else top
+    od = outputs.OutputDir(out, comm)
+    assert _listing(out, comm) == [od.tmp.name]
+    od.discard()
+    comm.barrier()
+    assert not top.exists()
+
+
+def test_unwritable_folder_on_every_rank(shared: Path, comm: MPI.Comm) -> None:
+    blocker = shared / "file.txt"
+    if comm.rank == 0:
+        blocker.write_text("x")
+    comm.barrier()
+    with pytest.raises(InputError, match="cannot be written"):
+        outputs.OutputDir(blocker / "sub", comm)
+
+
+def test_unused_petsc_options(comm: MPI.Comm) -> None:
+    """Options PETSc reads are used; a misspelt one, and one for a solver not in use, are not."""
+    prefix = "wwreliability_"
+    options = {"snes_max_it": "3", "snes_rtoll": "1e-3", "ksp_type": "preonly",
+               "pc_hypre_type": "boomeramg"}  # fmt: skip
+    db = PETSc.Options()
+    for key, value in options.items():
+        db[prefix + key] = value
+    snes = PETSc.SNES().create(comm)
+    try:
+        snes.setOptionsPrefix(prefix)
+        snes.setFromOptions()
+        snes.getKSP().setFromOptions()
+        assert snes.getTolerances()[3] == 3
+        assert simulation.unused_petsc_options(prefix, options) == ["snes_rtoll", "pc_hypre_type"]
+    finally:
+        snes.destroy()
+        for key in options:
+            db.delValue(prefix + key)

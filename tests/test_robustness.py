@@ -1,0 +1,291 @@
+"""Reliability (issue 7): solver failure, interrupted runs, a fault on one rank, reproducible
+summaries, ``--version``.
+
+All of these start ``python3 -m solver`` (or mpirun) in subprocesses: ``serial_only``.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+from conftest import ROOT, cli
+from mpi4py import MPI
+
+from solver import outputs
+
+pytestmark = pytest.mark.serial_only
+
+SMALL = ("paper-slip", "--theta", "30", "--nx", "12", "--ny", "6", "--quiet")
+FIELDS = {"fields.xdmf", "fields.h5"}
+FAILED = {"fields.FAILED.xdmf", "fields.FAILED.h5"}
+
+
+def snapshot(folder: Path) -> dict[str, bytes]:
+    return {str(p.relative_to(folder)): p.read_bytes() for p in folder.rglob("*") if p.is_file()}
+
+
+def good_run(out: Path, *extra: str) -> dict[str, bytes]:
+    proc = cli("run", *SMALL, "--out", str(out), *extra)
+    assert proc.returncode == 0, proc.stderr
+    files = snapshot(out)
+    assert {"summary.json", *FIELDS} <= set(files)
+    return files
+
+
+def leaves(node, path: str = ""):
+    """(path, value) of every leaf of a JSON document."""
+    if isinstance(node, dict):
+        for key, value in node.items():
+            yield from leaves(value, f"{path}.{key}")
+    elif isinstance(node, list):
+        for i, value in enumerate(node):
+            yield from leaves(value, f"{path}[{i}]")
+    else:
+        yield path, node
+
+
+# --- solver failure ------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("np", [1, 2])
+def test_divergence_exits_3_and_writes_no_fields(np: int, tmp_path: Path) -> None:
+    """-snes_max_it 1 on the sliding case: exit 3, the reason, |F| and the outer step named,
+    summary.json with converged false and the history only, and no fields: neither new ones nor
+    the earlier run's, which could be mistaken for this run's solution."""
+    out = tmp_path / "out"
+    good_run(out)
+    proc = cli("run", *SMALL, "--np", str(np), "--out", str(out), "-snes_max_it", "1")
+    assert proc.returncode == 3, proc.stderr
+    assert "Traceback" not in proc.stderr
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1, proc.stderr
+    for phrase in ("outer step 1", "DIVERGED_MAX_IT", "|F| =", "no solution written"):
+        assert phrase in lines[0], (phrase, lines[0])
+    assert sorted(os.listdir(out)) == ["summary.json"]
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["converged"] is False
+    assert set(summary) <= {"converged", "error", "history", "ranks", "parameters"}
+    assert [h["reason"] for h in summary["history"]] == ["DIVERGED_MAX_IT"]
+    assert summary["history"][0]["newton_iterations"] == 1
+    assert summary["ranks"] == np
+
+
+def test_pressure_loop_failure_exits_3(tmp_path: Path) -> None:
+    """The outer loop needs two steps here: max_outer = 1 is a failure, never a result."""
+    case = tmp_path / "case.toml"
+    text = (ROOT / "solver" / "cases" / "paper-slip.toml").read_text()
+    case.write_text(text.replace("max_outer = 30", "max_outer = 1"))
+    out = tmp_path / "out"
+    proc = cli("run", str(case), *SMALL[1:], "--out", str(out))
+    assert proc.returncode == 3, proc.stderr
+    assert "Traceback" not in proc.stderr and len(proc.stderr.strip().splitlines()) == 1
+    assert "did not converge in 1 outer steps" in proc.stderr
+    assert sorted(os.listdir(out)) == ["summary.json"]
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["converged"] is False and len(summary["history"]) == 1
+
+
+def test_keep_failed(tmp_path: Path) -> None:
+    """--keep-failed writes the last iterate under a name that cannot be mistaken; the next
+    good run replaces it with a solution."""
+    out = tmp_path / "out"
+    proc = cli("run", *SMALL, "--out", str(out), "--keep-failed", "-snes_max_it", "1")
+    assert proc.returncode == 3, proc.stderr
+    assert "fields.FAILED.xdmf" in proc.stderr
+    assert set(os.listdir(out)) == {"summary.json", *FAILED}
+    xdmf = (out / "fields.FAILED.xdmf").read_text()
+    assert "fields.FAILED.h5:" in xdmf and "fields.h5:" not in xdmf
+    assert json.loads((out / "summary.json").read_text())["converged"] is False
+    good_run(out)
+    assert set(os.listdir(out)) == {"summary.json", *FIELDS}
+
+
+# --- interrupted runs ----------------------------------------------------------------------------
+
+BIG = ("paper-slip", "--nx", "100", "--ny", "50")
+
+
+def _interrupt(out: Path, sig: int, *, np: int = 1, delay: float = 0.5):
+    """Start a run big enough to last seconds, wait until it is solving, send ``sig``."""
+    cmd = [sys.executable, "-m", "solver", "run", *BIG, "--np", str(np), "--out", str(out)]
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    proc = subprocess.Popen(
+        cmd, cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+    )
+    first = proc.stdout.readline()  # "warpweft: case ..." once the mesh is built
+    assert first.startswith("warpweft: case"), (first, proc.stderr.read() if not first else "")
+    assert any(p.name.startswith(".partial-") for p in out.iterdir())  # mid-run
+    time.sleep(delay)
+    proc.send_signal(sig)
+    stdout, stderr = proc.communicate(timeout=120)
+    return proc.returncode, first + stdout, stderr
+
+
+@pytest.mark.parametrize("np", [1, 2])
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
+def test_interrupt(sig: int, np: int, tmp_path: Path) -> None:
+    """One line, exit 128 + signal, earlier results untouched, no .partial-* left behind."""
+    out = tmp_path / "out"
+    before = good_run(out)
+    code, stdout, stderr = _interrupt(out, sig, np=np)
+    assert code == 128 + sig, (code, stderr)
+    assert "Traceback" not in stderr
+    assert stderr.strip().splitlines() == [
+        f"warpweft: error: interrupted by {signal.Signals(sig).name}; no partial results written"
+    ]
+    assert "converged in" not in stdout  # it was stopped mid-solve, not after
+    assert snapshot(out) == before
+
+
+def test_kill_9_then_next_run_cleans_up(tmp_path: Path) -> None:
+    """kill -9 cannot be caught: earlier results stay intact, the dead run's .partial-* (its
+    lock free) is removed by the next run in the folder, a live run's is not."""
+    out = tmp_path / "out"
+    before = good_run(out)
+    code, _, _ = _interrupt(out, signal.SIGKILL, delay=0.2)
+    assert code == -signal.SIGKILL
+    assert {k for k in snapshot(out) if not k.startswith(".partial-")} == set(before)
+    assert all(snapshot(out)[k] == v for k, v in before.items())
+    stale = [p for p in out.iterdir() if p.name.startswith(".partial-")]
+    assert len(stale) == 1
+    live = outputs.OutputDir(out, MPI.COMM_SELF)  # holds its lock, as a running run does
+    assert live.tmp.is_dir() and not stale[0].exists()
+    assert outputs.remove_stale_partials(out) == []
+    assert live.tmp.is_dir()
+    live.abandon()
+    assert sorted(os.listdir(out)) == sorted(before)
+
+
+def test_commit_defers_signals(tmp_path: Path) -> None:
+    """A SIGTERM during the renaming is held until every file is in place."""
+    received = []
+    old = signal.signal(signal.SIGTERM, lambda s, f: received.append(s))
+    try:
+        out = outputs.OutputDir(tmp_path / "out", MPI.COMM_SELF)
+        for name in ("fields.h5", "fields.xdmf"):
+            (out.tmp / name).write_text(name)
+        out.write_json("summary.json", {"converged": True})
+        real_replace = os.replace
+
+        def replace(src, dst):
+            if not received:
+                os.kill(os.getpid(), signal.SIGTERM)
+            assert not received  # still held back
+            real_replace(src, dst)
+
+        os.replace = replace
+        try:
+            out.commit()
+        finally:
+            os.replace = real_replace
+        assert received == [signal.SIGTERM]
+    finally:
+        signal.signal(signal.SIGTERM, old)
+    assert sorted(os.listdir(tmp_path / "out")) == ["fields.h5", "fields.xdmf", "summary.json"]
+
+
+# --- parallel safety ----------------------------------------------------------------------------
+
+
+def test_fault_on_one_rank_aborts_all(tmp_path: Path) -> None:
+    """A RuntimeError on rank 1 alone (WARPWEFT_FAULT_RANK=1) ends both ranks within seconds;
+    its traceback is printed once."""
+    t0 = time.perf_counter()
+    proc = cli(
+        "run", *SMALL, "--np", "2", "--out", str(tmp_path / "out"),
+        env={"WARPWEFT_FAULT_RANK": "1"}, timeout=120,
+    )  # fmt: skip
+    elapsed = time.perf_counter() - t0
+    assert proc.returncode != 0
+    assert "deliberate fault on rank 1" in proc.stderr
+    assert proc.stderr.count("Traceback") == 1
+    assert "aborting all ranks" in proc.stderr
+    assert elapsed < 60, elapsed  # a hang would run into the timeout
+
+
+def test_fault_serial_is_a_traceback(tmp_path: Path) -> None:
+    """An unexpected exception (a bug) is shown in full, exit 1, and leaves no partial output."""
+    out = tmp_path / "out"
+    proc = cli("run", *SMALL, "--out", str(out), env={"WARPWEFT_FAULT_RANK": "0"})
+    assert proc.returncode == 1
+    assert "Traceback" in proc.stderr and "deliberate fault on rank 0" in proc.stderr
+    assert not out.exists()
+
+
+# Leaves that differ between runs by nature: timings, the rank count, and |F| at convergence,
+# which sits at the round-off floor of the assembly (pitfall 3 of issue 2).
+def _varies(path: str) -> bool:
+    return path.endswith(("time_s", ".ranks")) or path.endswith(".residual")
+
+
+@pytest.fixture(scope="module")
+def summaries(tmp_path_factory) -> dict[str, dict]:
+    root = tmp_path_factory.mktemp("repeat")
+    out = {}
+    for name, extra in (("serial", ()), ("again", ()), ("two-ranks", ("--np", "2"))):
+        proc = cli("run", *SMALL, "--out", str(root / name), *extra)
+        assert proc.returncode == 0, proc.stderr
+        out[name] = json.loads((root / name / "summary.json").read_text())
+    return out
+
+
+def test_two_runs_identical(summaries) -> None:
+    """Two serial runs in a row: every leaf bit for bit equal, apart from the times."""
+    a, b = (dict(leaves(summaries[k])) for k in ("serial", "again"))
+    assert a.keys() == b.keys()
+    assert {k: v for k, v in a.items() if not k.endswith("time_s")} == {
+        k: v for k, v in b.items() if not k.endswith("time_s")
+    }
+
+
+def test_serial_equals_two_ranks(summaries) -> None:
+    """Every numeric leaf equal to 1e-10 relative; leaves that are zero up to round-off in
+    both runs (below 1e-12) compared absolutely; strings and booleans exactly."""
+    a, b = (dict(leaves(summaries[k])) for k in ("serial", "two-ranks"))
+    assert a.keys() == b.keys()
+    assert b[".ranks"] == 2 and a[".ranks"] == 1
+    compared = 0
+    for key, x in a.items():
+        y = b[key]
+        if _varies(key):
+            continue
+        if isinstance(x, bool) or not isinstance(x, int | float):
+            assert x == y, key
+        elif max(abs(x), abs(y)) < 1e-12:
+            assert abs(x - y) < 1e-12, (key, x, y)
+        else:
+            assert math.isclose(x, y, rel_tol=1e-10, abs_tol=0.0), (key, x, y)
+            compared += 1
+    assert compared >= 10  # the figures of merit were all there
+
+
+# --- container ---------------------------------------------------------------------------------
+
+
+def test_version() -> None:
+    """--version prints warpweft, DOLFINx, PETSc, gmsh and pyvista, as the modules say."""
+    import dolfinx
+    import gmsh
+    import pyvista
+    from petsc4py import PETSc
+
+    import solver
+
+    proc = cli("--version")
+    assert proc.returncode == 0, proc.stderr
+    printed = dict(line.split(" ", 1) for line in proc.stdout.strip().splitlines())
+    assert printed == {
+        "warpweft": solver.__version__,
+        "dolfinx": dolfinx.__version__,
+        "petsc": ".".join(map(str, PETSc.Sys.getVersion())),
+        "gmsh": gmsh.__version__,
+        "pyvista": pyvista.__version__,
+    }
