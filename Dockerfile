@@ -23,5 +23,18 @@ RUN mkdir -p /var/cache/warpweft && chmod 1777 /var/cache/warpweft
 FROM env
 COPY . /opt/warpweft
 RUN pip install --break-system-packages --no-deps --no-build-isolation /opt/warpweft
+# The versions of the stack, as labels; the build fails if Debian's packages move under them.
+ARG DOLFINX_VERSION=0.9.0 PETSC_VERSION=3.22.5 GMSH_VERSION=4.13.1 PYVISTA_VERSION=0.44.1
+LABEL org.opencontainers.image.title="warpweft" \
+      org.opencontainers.image.version="0.1.0" \
+      org.opencontainers.image.base.name="debian:trixie" \
+      io.warpweft.dolfinx.version="${DOLFINX_VERSION}" \
+      io.warpweft.petsc.version="${PETSC_VERSION}" \
+      io.warpweft.gmsh.version="${GMSH_VERSION}" \
+      io.warpweft.pyvista.version="${PYVISTA_VERSION}"
+RUN warpweft --version | grep -qx "dolfinx ${DOLFINX_VERSION}" \
+ && warpweft --version | grep -qx "petsc ${PETSC_VERSION}" \
+ && warpweft --version | grep -qx "gmsh ${GMSH_VERSION}" \
+ && warpweft --version | grep -qx "pyvista ${PYVISTA_VERSION}"
 WORKDIR /work
 CMD ["warpweft", "--help"]

@@ -99,10 +99,15 @@ say(f"results in {Path(args.out)}/ (eps_study.png, eps_study.json)")
 
 # ## Reading the plot
 #
-# Where the plate slides, the answer converges as $\varepsilon \to 0$: the regularised
-# functional differs from $j$ by at most $\mu\,p\,\varepsilon/2$ per unit area, so the
-# dissipation and the reaction change by $O(\varepsilon)$, and the slip zone settles to a
-# limit.  Where it sticks everywhere ($\theta = 0°$ at this $\eta$), the "dissipation" is
-# the creep of the spring, proportional to $\varepsilon$, and vanishes with it.  The
-# printed $\varepsilon = 10^{-5}$ mm is small enough: below it, the figures of merit no longer
-# change in their first three digits.
+# The regularised functional differs from $j$ by at most $\mu\,p\,\varepsilon/2$ per unit area,
+# so the figures of merit should change by $O(\varepsilon)$.  On the paper's 34 × 19 mesh (run
+# without `CI`) they do: at $\theta = 30°$ the dissipation changes by 2.3, 0.23, 0.022 and
+# 0.0021 N·mm from one decade of $\varepsilon$ to the next (152.0 N·mm in the limit), and the
+# reaction $R_x = 20830.77$ N by less than $10^{-6}$ of itself below $\varepsilon = 10^{-3}$.
+# The slip zone grows as $\varepsilon$ shrinks, from 11.0 % of the plate at $10^{-3}$ to 12.15 %
+# at $10^{-7}$ ($30°$ and $45°$), because points with $0 < |\bar{\mathbf u}| < \varepsilon$ no
+# longer count as sticking.  Where the plate sticks everywhere ($\theta = 0°$ at this $\eta$),
+# the "dissipation" is the creep of the spring, proportional to $\varepsilon$
+# (0.91 N·mm at $10^{-3}$, $9.3 \cdot 10^{-5}$ at $10^{-7}$), and vanishes with it.  The
+# printed $\varepsilon = 10^{-5}$ mm gives the dissipation and the reaction to about four
+# digits.

@@ -25,8 +25,10 @@
 # $\eta$.  With the regularisation $\rho_\varepsilon$ (eq. 21) a point *slides* where
 # $|u^1 - u^2| \ge \varepsilon$.  For each $\eta$ we report
 #
-# * the slip-area fraction $\;|\{x : |\bar{\mathbf u}(x)| \ge \varepsilon\}| \,/\, |\Omega|$,
-# * the friction dissipation $\;D = \int_\Omega \mu\, p\, |\bar{\mathbf u}|\,dx$ (N·mm).
+# the slip-area fraction and the friction dissipation (N·mm)
+#
+# $$ s = \frac{|\{x \in \Omega : |\bar{\mathbf u}(x)| \ge \varepsilon\}|}{|\Omega|}, \qquad
+# D = \int_\Omega \mu\, p\, |\bar{\mathbf u}|\,dx .$$
 #
 # While everything sticks, $|\bar{\mathbf u}| < \varepsilon$ and $D = O(\mu\eta\varepsilon
 # |\Omega|)$ is a regularisation artefact; once the plate slides, $D$ jumps by orders of
@@ -34,7 +36,6 @@
 
 # +
 import argparse
-import json
 import os
 from pathlib import Path
 
@@ -51,7 +52,7 @@ args, _ = parser.parse_known_args()
 
 if CI:
     cfg = config.load("paper").with_overrides({"plate.nx": 12, "plate.ny": 6})
-    THETAS, ETAS, BISECTIONS = (0.0, 45.0), (0.3, 1.87, 1870.0), 2
+    THETAS, ETAS, BISECTIONS = (0.0, 30.0), (0.3, 1.87, 1870.0), 2
 else:
     cfg = config.load("paper")
     THETAS = (0.0, 30.0, 45.0)
@@ -116,9 +117,13 @@ say(f"results in {Path(args.out)}/ (eta_study.png, eta_study.json)")
 
 # ## Reading the plot
 #
-# For each angle the slip area is zero down to $\eta^*$ and then grows as $\eta$ decreases;
-# the dissipation leaves its regularisation floor at the same $\eta^*$.  The fibres at
-# $\theta = 30°$ and $45°$ shear the layers against each other more than at $\theta = 0°$,
-# where the weft fibres carry the pull: sliding starts at a higher pressure there.  The
-# printed $\eta = 1870$ MPa lies three orders of magnitude above every $\eta^*$, which is why
-# the `paper` case sticks and why the `paper-slip` case reads $\eta$ as 1.87 MPa.
+# On the paper's 34 × 19 mesh (run without `CI`) the layers stick everywhere down to
+# $\eta^* \approx 0.79$ MPa at $\theta = 0°$, where the weft fibres carry the pull, and down to
+# $\eta^* \approx 7.5$ MPa at $30°$ and $6.7$ MPa at $45°$, where the fibres shear the layers
+# against each other.  Below $\eta^*$ the slip area grows as $\eta$ decreases, though not quite
+# monotonically (at $45°$: 17 % at 3.2 MPa, 12 % at 1.8 MPa, 23 % at 1 MPa), until at 30°
+# and 45° the whole plate slides near 0.1–0.2 MPa.  The dissipation stays on its
+# regularisation floor while the first slip zones are a few cells (0.17 N·mm against 0.13
+# at 5.6 MPa, $\theta = 30°$) and then rises by three orders of magnitude.  The printed $\eta = 1870$ MPa lies more than two
+# orders of magnitude above every $\eta^*$, which is why the `paper` case sticks and why the
+# `paper-slip` case reads $\eta$ as 1.87 MPa.

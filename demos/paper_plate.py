@@ -17,7 +17,7 @@
 #
 # Run it with `python3 demos/paper_plate.py`, `mpirun -n 2 python3 demos/paper_plate.py` or
 # `./warpweft demo paper_plate [--np 2]`.  With the environment variable `CI` set it uses a
-# 12 × 6 mesh.
+# 12 × 6 mesh and θ = 45° only.
 #
 # ## The model
 #
@@ -62,7 +62,7 @@ parser = argparse.ArgumentParser(description=__doc__)
 parser.add_argument("--out", default="results/demos/paper_plate", help="output folder")
 args, _ = parser.parse_known_args()
 mesh = {"plate.nx": 12, "plate.ny": 6} if CI else {}
-THETAS = (0.0, 30.0, 45.0)
+THETAS = (45.0,) if CI else (0.0, 30.0, 45.0)
 CASES = {"paper": "paper", "slip": "paper-slip"}  # picture tag -> shipped case
 
 
@@ -117,15 +117,20 @@ say(f"pictures and fields in {args.out}/")
 
 # ## What the pictures show
 #
-# With the printed pressure $\eta = 1870$ MPa the friction bound $\mu p \approx 560$ MPa is far
-# above any shear the 5 mm pull produces: the layers stick everywhere for the three angles,
-# $|\bar{\mathbf u}|$ stays below $\varepsilon$ and the two deformed meshes coincide.  The
-# pressure varies by a few tenths of a percent around $\eta$, highest in the corners of the
-# clamped and the loaded edges, where the fibres are stretched most.
+# The numbers below are those of the paper's 34 × 19 mesh (run without `CI`).
 #
-# With $\eta = 1.87$ MPa the layers slide along the free edges $x_2 = 0$ and $x_2 = 250$ mm
-# at $\theta = 30°$ and $45°$ (about an eighth of the plate on the paper's mesh), and stick near
-# $\Gamma_0$ and $\Gamma_1$, where the pressure is higher, as the paper observes for its
-# Figures 7 and 10.  At $\theta = 0°$ the fibres are aligned with the load and the layers
-# still stick.  The shear angle $\varphi$, which the paper's conclusion names as the limit on
-# forming, grows with $\theta$; sliding relaxes it slightly.
+# With the printed pressure $\eta = 1870$ MPa the friction bound $\mu p \approx 560$ MPa is far
+# above any shear the 5 mm pull produces: the layers stick everywhere for the three angles
+# ($|\bar{\mathbf u}| < 10^{-7}$ mm $< \varepsilon$) and the two deformed meshes coincide.
+# The pull stretches the fibres, so $p$ lies between 0.2 % and 0.8 % above $\eta$, highest
+# near the clamped and the loaded edges, as in the paper's Figures 5–6.
+#
+# With $\eta = 1.87$ MPa the layers slide at $\theta = 30°$ and $45°$, on 12 % of the plate:
+# in bands along the free edges $x_2 = 0$ and $x_2 = 250$ mm that widen into the corners,
+# with a largest slip of 0.08 mm ($30°$) and 0.05 mm ($45°$).  The interior sticks, and so do
+# the edges $\Gamma_0$ and $\Gamma_1$ themselves, where both layers are held.  At
+# $\theta = 0°$ the fibres are aligned with the load and the layers still stick
+# ($|\bar{\mathbf u}| \le 7 \cdot 10^{-6}$ mm).  The shear angle $\varphi$, which the
+# paper's conclusion names as the limit on forming, stays below 0.21° at $\theta = 0°$ and
+# reaches 1.2° at $30°$ and 1.1° at $45°$; sliding lowers these extremes a little (to 1.07°
+# and 1.06°).

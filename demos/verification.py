@@ -60,11 +60,16 @@ def both_layers_distance(a: TwoLayerModel, b: TwoLayerModel) -> tuple[fem.Form, 
 # the two differ by the last pressure change (< ε_p).  For the regularised law the ratio is
 # ≤ 1 by construction of ∂ρ_ε (it checks the sign and p > 0); for exact friction λ is an
 # unknown and the bound is a genuine check of the solver.  Everything is evaluated at the
-# quadrature points of the friction integral (the vertices for the nodal rule).
+# quadrature points of the friction integral (the vertices for the nodal rule), and the
+# fractions are areas under that rule: the degree-2 Gauss rule counts a point inside an
+# element next to a sliding vertex as sliding, the vertex rule gives that vertex only its dual
+# cell, so on the paper's mesh the two slip fractions differ by about one element layer.
+# At vertices where both layers are prescribed (the clamped and the loaded edges here), λ = 0:
+# ū is given there and the friction force cannot be told from the support reaction.
 
 # +
-say("| case | friction | max traction ratio | stick | slip | slip misalignment | max ū at stick |")
-say("| --- | --- | --- | --- | --- | --- | --- |")
+say("| case | friction | points | max traction ratio | stick | slip | misalignment | max ū stick |")
+say("| --- | --- | --- | --- | --- | --- | --- | --- |")
 for case, theta in (("paper", 0.0), ("paper-slip", 30.0)):
     for friction in ("regularised", "exact"):
         cfg = config.load(case).with_overrides(
@@ -72,7 +77,7 @@ for case, theta in (("paper", 0.0), ("paper-slip", 30.0)):
         )
         c = simulation.run(cfg, quiet=True).summary["coulomb"]
         say(
-            f"| {case} θ={theta:g} | {friction} | {c['max_traction_ratio']:.8f} | "
+            f"| {case} θ={theta:g} | {friction} | {c['points']} | {c['max_traction_ratio']:.8f} | "
             f"{c['stick_fraction']:.4f} | {c['slip_fraction']:.4f} | "
             f"{c['slip_misalignment']:.1e} | {c['max_stick_slip']:.1e} |"
         )
@@ -162,29 +167,37 @@ newton.destroy()
 # `pressure_coupling` (`used: "outer"`, `coupled_failure`).
 
 # +
-say("| case | pressure | outer steps | Newton its | time (s) | Rx (N) | ‖u − u_outer‖/‖u_outer‖ |")
+say(
+    "| case | pressure | outer steps | Newton its | Newton time (s) | Rx (N) "
+    "| ‖u − u_outer‖/‖u_outer‖ |"
+)
 say("| --- | --- | --- | --- | --- | --- | --- |")
 for case, theta in (("paper", 0.0), ("paper-slip", 30.0)):
     cfg = config.load(case).with_overrides({"material.theta": theta})
     plate = simulation.build_model(cfg).plate
     sims = {}
     for pressure in ("outer", "coupled"):
-        t0 = time.perf_counter()
         sims[pressure] = simulation.run(
             cfg.with_overrides({"contact.pressure": pressure}), plate=plate, quiet=True
         )
-        sims[pressure].summary["time"] = time.perf_counter() - t0
     dist, size = both_layers_distance(sims["coupled"].model, sims["outer"].model)
     for pressure, sim in sims.items():
         sm = sim.summary
         d = 0.0 if pressure == "outer" else l2(dist) / l2(size)
+        seconds = sum(h["time_s"] for h in sm["history"])  # the solves, not the compilation
         say(
-            f"| {case} θ={theta:g} | {sm['pressure_coupling']['used']} | {sm['outer_iterations']} | "
-            f"{sum(sm['newton_iterations'])} | {sm['time']:.2f} | {sm['reaction_right']['x']:.6f} | "
-            f"{d:.1e} |"
+            f"| {case} θ={theta:g} | {sm['pressure_coupling']['used']} "
+            f"| {sm['outer_iterations']} | {sum(sm['newton_iterations'])} | {seconds:.2f} "
+            f"| {sm['reaction_right']['x']:.6f} | {d:.1e} |"
         )
-say(f"(ε_p = {cfg['solver']['outer_tol']:g}; times include the form compilation)")
+say(f"(ε_p = {cfg['solver']['outer_tol']:g})")
 # -
+
+# The outer loop's reduced solves use the default inner solver (`solver.inner = "auto"`,
+# primal–dual Newton for the Gauss-point regularised law), which crosses the kink of ρ_ε in a
+# few iterations; the coupled Newton is plain Newton on the full system and needs many more
+# where the layers slide.  Coupling the pressure removes the outer loop, not the cost of the
+# friction kink: on these cases the outer loop is the faster of the two.
 
 # ## 4. Manufactured solutions
 #
@@ -266,8 +279,91 @@ for friction in ("exact", "regularised"):
             err = 0.0
             for a, ue in ((1, u1), (2, u2)):
                 d = m.layer_displacement(a, "u").x.array.reshape(-1, 2)[:n]
-                err = max(err, float(np.abs(d[:, 0] - ue(x[:n])).max()), float(np.abs(d[:, 1]).max()))
+                err = max(err, float(np.abs(d[:, 0] - ue(x[:n])).max()))
+                err = max(err, float(np.abs(d[:, 1]).max()))  # u_y = 0
             err = comm.allreduce(err, op=MPI.MAX)
             ell_h = outputs.coulomb(m)["slip_fraction"] * L
-            say(f"| {friction} | {cell} | {nx} | {L / nx:.2f} | {ell:.3f} | {ell_h:.3f} | {err:.2e} | {its} |")
+            say(
+                f"| {friction} | {cell} | {nx} | {L / nx:.2f} | {ell:.3f} | {ell_h:.3f} "
+                f"| {err:.2e} | {its} |"
+            )
 # -
+
+# ## 6. Alart–Curnier against PETSc's SNES VI, where both apply
+#
+# SNES VI solves mixed complementarity problems with bounds l ≤ x ≤ u on the unknowns.  Coulomb
+# friction fits only with a box for λ: |λ_x| ≤ μp, |λ_y| ≤ μp, a square, anisotropic law, not
+# the disc of eqs. (7)–(8).  On the pull-out problem ū_y = λ_y = 0, so the square and the disc
+# give the same solution and the two methods can be compared.  The VI unknowns are the same
+# (u¹, u², λ), with F_u the equilibrium (+λ·v̄) and F_λ = −ū (vertex rule), λ bounded by ±μη
+# and u unbounded.  (The unbounded side must be PETSc.INFINITY: with ±1e20 the semismooth
+# Fischer–Burmeister function of vinewtonssls loses F_u to round-off and "converges" to a
+# point that is not in equilibrium.)  vinewtonrsls (reduced space) failed on this saddle point
+# problem in every variant tried (basic and bt line searches).
+
+# +
+from petsc4py import PETSc  # noqa: E402
+
+
+def pull_out_vi(cell: str, nx: int) -> tuple[TwoLayerModel, int, int, float]:
+    """The pull-out problem with square Tresca friction by SNES vinewtonssls."""
+    cfg = pull_out_case(cell, "exact").with_overrides({"plate.nx": nx})
+    m = simulation.build_model(cfg)
+    v = ufl.split(ufl.TestFunction(m.V))
+    lam = ufl.split(m.u)[2]
+    F = ufl.derivative(m.elastic - m.external, m.u, ufl.TestFunction(m.V)) + (
+        ufl.dot(lam, v[0] - v[1]) - ufl.dot(m.slip, v[2])
+    ) * m.dx_friction
+    nw = solvers.NewtonSolver(
+        fem.form(F), fem.form(ufl.derivative(F, m.u)), m.u, m.bcs, atol_factor=1e-10,
+        options={"snes_type": "vinewtonssls", "snes_linesearch_type": "basic",
+                 "snes_max_it": 200},
+    )
+    lower, upper = nw.x.duplicate(), nw.x.duplicate()
+    lower.set(PETSc.NINFINITY)
+    upper.set(PETSc.INFINITY)
+    _, dofs = m.V.sub(2).collapse()
+    owned = m.V.dofmap.index_map.size_local * m.V.dofmap.index_map_bs
+    dofs = np.asarray(dofs)[np.asarray(dofs) < owned]
+    tau = cfg["contact"]["mu"] * cfg["contact"]["eta"]
+    lower.array[dofs], upper.array[dofs] = -tau, tau
+    nw.snes.setVariableBounds(lower, upper)
+    m.lift_boundary_values()
+    t0 = time.perf_counter()
+    its, reason, _ = nw.solve()
+    seconds = time.perf_counter() - t0
+    nw.destroy()
+    return m, its, reason, seconds
+
+
+say(
+    "| cell | nx | Alart–Curnier its | time (s) | SNES VI (ssls) its | time (s) "
+    "| max\\|u_AL − u_VI\\| |"
+)
+say("| --- | --- | --- | --- | --- | --- | --- |")
+for cell in ("quadrilateral", "triangle"):
+    for nx in (45, 90, 180):
+        cfg = pull_out_case(cell, "exact").with_overrides({"plate.nx": nx})
+        al = simulation.build_model(cfg)
+        nw = solvers.NewtonSolver(al.residual, al.jacobian, al.u, al.bcs, atol_factor=1e-10)
+        al.lift_boundary_values()
+        t0 = time.perf_counter()
+        al_its, al_reason, _ = nw.solve()
+        al_time = time.perf_counter() - t0
+        nw.destroy()
+        vi, vi_its, vi_reason, vi_time = pull_out_vi(cell, nx)
+        gap = max(
+            float(np.abs(al.layer_displacement(a, "u").x.array
+                         - vi.layer_displacement(a, "u").x.array).max())
+            for a in (1, 2)
+        )
+        gap = comm.allreduce(gap, op=MPI.MAX)
+        vi_text = f"{vi_its}" if vi_reason > 0 else f"failed ({solvers.reason_name(vi_reason)})"
+        say(f"| {cell} | {nx} | {al_its} | {al_time:.3f} | {vi_text} | {vi_time:.3f} | {gap:.1e} |")
+# -
+
+# On this problem SNES VI needs more iterations than the semismooth Newton of the Alart–Curnier
+# function (and as much or more time), for the same solution on quadrilaterals.  On triangles
+# the mesh is not symmetric in y, ū_y is small but not zero, and the square law differs from
+# the disc by the last column.  SNES VI cannot express the isotropic disc of the paper's
+# Coulomb law in 2D; hence `--friction exact` is Alart–Curnier.

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import re
 import shutil
 import signal
 import subprocess
@@ -23,6 +24,7 @@ from typing import Any
 
 EXIT_OK, EXIT_INPUT, EXIT_DIVERGED, EXIT_INTERRUPTED = 0, 2, 3, 130
 EXIT_TERMINATED = 128 + signal.SIGTERM  # 143
+LAUNCHED_ENV = "WARPWEFT_LAUNCHED"  # set by --np for the ranks it starts under mpirun
 
 
 class Interrupted(KeyboardInterrupt):
@@ -99,6 +101,11 @@ def parser() -> argparse.ArgumentParser:
     run.add_argument("--np", type=_positive_int, default=1, help="MPI ranks (runs mpirun)")
     run.add_argument("--quiet", action="store_true", help="no progress lines")
     run.add_argument(
+        "--steps",
+        type=_positive_int,
+        help="quasi-static load steps at finite strains (forming.steps; see solver/forming.py)",
+    )
+    run.add_argument(
         "--keep-failed",
         action="store_true",
         help="if the solve fails, keep its last iterate as fields.FAILED.xdmf (for debugging)",
@@ -117,6 +124,12 @@ def parser() -> argparse.ArgumentParser:
         "--series",
         action="store_true",
         help="also write every outer iteration to outer_iterations.xdmf (output.series)",
+    )
+    run.add_argument(
+        "--inner",
+        choices=["auto", "primal-dual", "newton", "substitution"],
+        help="the solver of the reduced problem (solver.inner; default auto: primal-dual Newton "
+        "where it applies); substitution is the paper's eq. (25)",
     )
 
     figures = sub.add_parser(
@@ -141,6 +154,15 @@ def parser() -> argparse.ArgumentParser:
     demo.add_argument("name", help="the demo, e.g. paper_plate")
     demo.add_argument("--np", type=_positive_int, default=1, help="MPI ranks (runs mpirun)")
     demo.add_argument("--out", help="output folder (default results/demos/NAME)")
+
+    bench = sub.add_parser(
+        "bench",
+        help="the performance benchmark (benchmarks/run.py): results.json and scaling.png",
+        allow_abbrev=False,
+    )
+    bench.add_argument("--quick", action="store_true", help="the small meshes only (< 2 min)")
+    bench.add_argument("--out", help="output folder (default benchmarks/)")
+    bench.add_argument("--budget", type=_float, help="seconds after which no run starts")
 
     test = sub.add_parser("test", help="run the test suite, serially and on 2 ranks")
     test.add_argument("pytest_args", nargs=argparse.REMAINDER, help="passed to pytest")
@@ -190,7 +212,8 @@ def _mpirun(n: int, args: list[str], *, case: str = "", out: str | None = None) 
     if mpirun is None:
         return _fail("--np needs mpirun, which is not on PATH", EXIT_INPUT)
     cmd = [mpirun, "-n", str(n), sys.executable, "-m", "solver", *args]
-    proc = subprocess.Popen(cmd, stderr=subprocess.PIPE, text=True, bufsize=1)
+    env = {**os.environ, LAUNCHED_ENV: "1"}  # the ranks leave the interrupt line to us
+    proc = subprocess.Popen(cmd, stderr=subprocess.PIPE, text=True, bufsize=1, env=env)
     caught: list[int] = []
 
     def forward(signum: int, frame: Any) -> None:  # mpirun passes SIGTERM on to the ranks
@@ -226,8 +249,12 @@ def _relay_stderr(stream: Any) -> None:
     """Pass the ranks' stderr on, without mpirun's banner on a rank's non-zero exit code
     (our one-line message has said what went wrong; aborts and kills are still reported)."""
     block: list[str] = []
+    after_ctrl_c = False
     for line in stream:
-        if "PMIX_ERR_UNREACH" in line:
+        if after_ctrl_c and not line.strip():
+            continue  # the blank line after mpirun's Ctrl-C notice
+        after_ctrl_c = "hit ctrl-c again to forcibly terminate" in line
+        if after_ctrl_c or "PMIX_ERR_UNREACH" in line:
             continue
         if line.startswith("-----"):
             if not block:
@@ -304,6 +331,7 @@ def versions() -> dict[str, str]:
 
 def cmd_run(args: argparse.Namespace, extra: list[str]) -> int:
     from mpi4py import MPI
+    from petsc4py import PETSc
 
     from . import config, outputs, simulation
     from . import mesh as plate_mesh
@@ -323,6 +351,8 @@ def cmd_run(args: argparse.Namespace, extra: list[str]) -> int:
         ("mesh", "plate.mesh_file"),
         ("friction", "contact.friction"),
         ("pressure", "contact.pressure"),
+        ("steps", "forming.steps"),
+        ("inner", "solver.inner"),
     ):
         if getattr(args, flag) is not None:
             overrides[key] = getattr(args, flag)
@@ -344,6 +374,12 @@ def cmd_run(args: argparse.Namespace, extra: list[str]) -> int:
             if series is not None:
                 series.close()
     except ConvergenceError as err:
+        last = err.history[-1] if err.history and isinstance(err.history[-1], dict) else {}
+        if {"outer", "reason", "residual"} <= set(last) and last["reason"] not in str(err):
+            err.args = (  # the pressure loop failed: say how the last Newton solve ended
+                f"{err} (outer step {last['outer']}: Newton {last['reason']}, "
+                f"|F| = {last['residual']:.3e})",
+            )
         try:
             kept = ""
             model = getattr(err, "model", None)
@@ -352,7 +388,7 @@ def cmd_run(args: argparse.Namespace, extra: list[str]) -> int:
                 out.write_fields(outputs.fields(model), model.mesh, name=failed)
                 kept = f"; its last iterate, not a solution, is in {out_dir / failed}"
             out.write_json(outputs.SUMMARY_FILE, simulation.failure_summary(cfg, err, comm=comm))
-            out.commit(failed=True, keep_failed=args.keep_failed)
+            out.commit(failed=True, keep_failed=args.keep_failed, replaces=outputs.RESULT_FILES)
         except BaseException:
             out.abandon()
             raise
@@ -363,13 +399,25 @@ def cmd_run(args: argparse.Namespace, extra: list[str]) -> int:
     except config.InputError as err:
         out.discard()
         return _fail(str(err), EXIT_INPUT) if comm.rank == 0 else EXIT_INPUT
+    except PETSc.Error as err:
+        out.abandon()  # no collectives: the other ranks may be anywhere
+        given = {**cfg["solver"]["petsc"], **opts}
+        if not given or _interrupt_cause(err) is not None:
+            raise
+        # PETSc refused an option the user gave (a bad value, an unknown type): bad input
+        db = PETSc.Options()
+        for key in db.getAll():  # no "options left" list from PETSc's finalize
+            db.delValue(key)
+        names = " ".join(f"-{k} {v}".strip() for k, v in given.items())
+        message = f"PETSc rejected the options ({names}): {_petsc_reason(err)}"
+        return _fail(message, EXIT_INPUT) if comm.rank == 0 else EXIT_INPUT
     except BaseException:
         out.abandon()  # no collectives: the other ranks may be anywhere
         raise
     try:
         out.write_fields(outputs.fields(sim.model), sim.model.mesh)
         out.write_json(outputs.SUMMARY_FILE, sim.summary)
-        out.commit()
+        out.commit(replaces=outputs.RESULT_FILES)
     except BaseException:
         out.abandon()
         raise
@@ -445,6 +493,19 @@ def cmd_demo(args: argparse.Namespace) -> int:
     return subprocess.call(cmd, env=env)
 
 
+def cmd_bench(args: argparse.Namespace) -> int:
+    """benchmarks/run.py of the checkout (it is not installed with the package)."""
+    script = ROOT / "benchmarks" / "run.py"
+    if not script.is_file():
+        return _fail(f"no benchmark script at {script} (bench needs a checkout)", EXIT_INPUT)
+    cmd = [sys.executable, str(script), *(["--quick"] if args.quick else [])]
+    if args.out:
+        cmd += ["--out", args.out]
+    if args.budget is not None:
+        cmd += ["--budget", str(args.budget)]
+    return subprocess.call(cmd, cwd=ROOT)
+
+
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     args, extra = parser().parse_known_args(argv)
@@ -468,6 +529,8 @@ def main(argv: list[str] | None = None) -> int:
             return cmd_figures(args)
         if args.command == "demo":
             return cmd_demo(args)
+        if args.command == "bench":
+            return cmd_bench(args)
         parser().print_help()
         return EXIT_INPUT
     except KeyboardInterrupt as err:
@@ -478,6 +541,13 @@ def main(argv: list[str] | None = None) -> int:
             return _on_interrupt(cause)
         _abort_all_ranks()
         raise
+
+
+def _petsc_reason(err: Exception) -> str:
+    """The message lines of a PETSc error, without its call stack ("[0] SNESSolve() at ...")."""
+    lines = [re.sub(r"^\[\d+\]\s*", "", line) for line in str(err).splitlines()]
+    reasons = [line for line in lines if line and not re.search(r"\w\(\) at |error code", line)]
+    return "; ".join(reasons[-2:]) or str(err).splitlines()[0]
 
 
 def _interrupt_cause(err: BaseException) -> KeyboardInterrupt | None:
@@ -493,6 +563,6 @@ def _interrupt_cause(err: BaseException) -> KeyboardInterrupt | None:
 def _on_interrupt(err: KeyboardInterrupt) -> int:
     signum = getattr(err, "signum", signal.SIGINT)
     mpi = sys.modules.get("mpi4py.MPI")
-    if mpi is not None and mpi.COMM_WORLD.rank > 0:
-        return 128 + signum  # rank 0 says it
+    if (mpi is not None and mpi.COMM_WORLD.rank > 0) or os.environ.get(LAUNCHED_ENV):
+        return 128 + signum  # rank 0, or the --np launcher, says it
     return _interrupted(signum)

@@ -79,6 +79,10 @@ SCHEMA: dict[str, Any] = {
         "outer_tol": ("float", 1e-5, POS),
         "max_outer": ("int", 30, ">= 1"),
         "atol_factor": ("float", 1e-9, POS),
+        # the solver of the reduced problem: "auto" is primal-dual Newton where it applies
+        # (regularised friction at the Gauss points, outer pressure loop), Newton elsewhere;
+        # "substitution" is the paper's eq. (25) (see benchmarks/README.md)
+        "inner": ("str", "auto", ("auto", "primal-dual", "newton", "substitution")),
         "petsc": ("table", {}, None),
     },
     "output": {

@@ -380,7 +380,7 @@ def deformed_picture(data: Gathered, path: Path, *, case: str) -> tuple[float, f
     outline = _grid(data).extract_feature_edges(
         boundary_edges=True, feature_edges=False, manifold_edges=False
     )
-    pl.add_mesh(outline, color="#888888", line_width=1, opacity=0.6)
+    pl.add_mesh(outline, color="#333333", line_width=2)
     _text(pl, "Deformed layers  " + _title(data, case))
     frac = float(data.sliding.mean())
     if ms > m:
@@ -392,7 +392,8 @@ def deformed_picture(data: Gathered, path: Path, *, case: str) -> tuple[float, f
         scale = f"displacements ×{m:g}; the two meshes coincide: no sliding"
     _text(
         pl,
-        "blue: layer 1 (weft) mesh    red: layer 2 (warp) mesh    grey line: undeformed plate\n"
+        "blue: layer 1 (weft) mesh    red: layer 2 (warp) mesh    "
+        "dark grey line: undeformed plate\n"
         f"orange fill: sliding, |u¹ − u²| ≥ ε ({100 * frac:.1f} % of the nodes)    "
         "light grey fill: sticking\n" + scale,
         position="lower_left",
@@ -610,7 +611,8 @@ def eta_study_plot(rows: Sequence[dict[str, Any]], path: Path, *, onsets=None) -
         b.loglog(eta, [max(r["friction_dissipation"], 1e-300) for r in rs], "o-", color=colour,
                  label=f"θ = {theta:g}°")
         if onsets and onsets.get(theta):
-            a.axvline(onsets[theta], color=colour, linestyle=":", linewidth=1.2)
+            for ax in (a, b):
+                ax.axvline(onsets[theta], color=colour, linestyle=":", linewidth=1.4)
     a.set_xlabel("η [MPa]")
     a.set_ylabel("slip-area fraction [%]")
     a.set_title("Where the layers slide (|u¹ − u²| ≥ ε)")
@@ -619,33 +621,36 @@ def eta_study_plot(rows: Sequence[dict[str, Any]], path: Path, *, onsets=None) -
     b.set_title("Frictional dissipation")
     for ax in (a, b):
         ax.grid(True, which="both", alpha=0.3)
-        ax.legend()
-    if onsets:
-        a.text(0.02, 0.02, "dotted: η below which sliding starts", transform=a.transAxes)
+        ax.legend(title="dotted: onset of sliding η*" if onsets else None)
     _finish(fig, path)
 
 
 def eps_study_plot(rows: Sequence[dict[str, Any]], path: Path) -> None:
-    """Slip-area fraction, dissipation and reaction against ε, one curve per θ."""
+    """Slip-area fraction, dissipation and reaction against ε, one curve per θ.  The reaction
+    is shown as its relative change from the smallest ε, on log axes: its rate of convergence."""
     plt = _pyplot()
-    fig, axes = plt.subplots(1, 3, figsize=(16, 5), dpi=130)
-    keys = (
-        ("slip_area_fraction", 100.0, "slip-area fraction [%]"),
-        ("friction_dissipation", 1.0, "friction dissipation [N·mm]"),
-        ("reaction_x", 1.0, "reaction R_x at x = L [N]"),
-    )
+    fig, (a, b, c) = plt.subplots(1, 3, figsize=(16, 5), dpi=130)
     for theta, colour in zip(sorted({r["theta"] for r in rows}), _colours(), strict=False):
         rs = sorted((r for r in rows if r["theta"] == theta), key=lambda r: r["eps"])
-        eps = [r["eps"] for r in rs]
-        for ax, (key, scale, _) in zip(axes, keys, strict=True):
-            ax.semilogx(eps, [scale * r[key] for r in rs], "o-", color=colour,
-                        label=f"θ = {theta:g}°")
-    for ax, (_, _, label) in zip(axes, keys, strict=True):
+        eps = np.array([r["eps"] for r in rs])
+        label = f"θ = {theta:g}°"
+        a.semilogx(eps, [100 * r["slip_area_fraction"] for r in rs], "o-", color=colour,
+                   label=label)
+        b.loglog(eps, [r["friction_dissipation"] for r in rs], "o-", color=colour, label=label)
+        rx = np.array([r["reaction_x"] for r in rs])
+        change = np.abs(rx[1:] - rx[0]) / abs(rx[0])
+        if len(rs) > 1 and np.all(change > 0):
+            c.loglog(eps[1:], change, "o-", color=colour, label=label)
+    a.set_ylabel("slip-area fraction [%]")
+    a.set_title("The slip zone |u¹ − u²| ≥ ε")
+    b.set_ylabel("friction dissipation ∫ μ p |u¹ − u²| dx [N·mm]")
+    b.set_title("The dissipation")
+    c.set_ylabel("|R_x(ε) − R_x(ε_min)| / |R_x(ε_min)|")
+    c.set_title(f"The reaction at x = L, against ε_min = {min(r['eps'] for r in rows):g} mm")
+    for ax in (a, b, c):
         ax.set_xlabel("ε [mm]")
-        ax.set_ylabel(label)
         ax.grid(True, which="both", alpha=0.3)
         ax.legend()
-        ax.ticklabel_format(axis="y", useOffset=False)
     fig.suptitle("The regularisation ρ_ε (eq. 21) as ε → 0")
     _finish(fig, path)
 

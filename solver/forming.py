@@ -13,20 +13,23 @@ two-layer model of :mod:`solver.model`:
   load step, so each accepted step satisfies p = p(u_{n+1}) to the tolerance ``outer_tol``.
   (Putting p(u) inside the Newton solve would not be a minimisation: the friction term of a
   potential μ∫p(u)ρ(Δū) would add a spurious μ ρ ∂p/∂u force.)
-* **Friction is incremental.**  At load step n+1 the layers minimise
+* **Friction is incremental.**  ρ_ε (21) is the Moreau envelope of |·|:
+  μp ρ_ε(x) = min_y (μp/2ε)|x − y|² + μp|y|, a tangential spring of stiffness μp/ε in series
+  with a Coulomb slider whose slip y is irreversible.  Along a loading path the slider keeps
+  its slip ū_p, and load step n+1 minimises
 
       Π_{n+1}(u) = Σ_α (e/2) ∫ σ'(E'(u^α)):E'(u^α) dx − t_{n+1} ℓ(u)
-                   + μ ∫ p ρ_ε(ū − ū_n) dx,                                   (incremental (21))
+                   + μ ∫ p ρ_ε(ū − ū_{p,n}) dx,                        (eq. 21, incremental)
 
-  the core's energy with the slip ū = u¹ − u² replaced by the slip increment Δū = ū − ū_n.
-  Its stationarity condition with ε → 0 reads, with σ_T the tangential traction,
+  then updates ū_{p,n+1} = ū_{p,n} + max(0, 1 − ε/|x|) x with x = ū_{n+1} − ū_{p,n} (the
+  return map of :func:`slip_return`).  With ε → 0 the spring is rigid, ū_p = ū, and the
+  stationarity condition reads, with σ_T the tangential traction and Δū = ū_{n+1} − ū_n,
   |σ_T| < μp ⇒ Δū = 0 and |σ_T| = μp ⇒ Δū = −γ σ_T, γ ≥ 0: Coulomb's law (7)–(8) written for
-  the slip *rate*, integrated by backward Euler (the law of the increment is the law of the
-  rate at the end of the step).  It is the time-discrete form that keeps Coulomb friction
-  dissipative along a loading path: a layer that stops sliding keeps the slip it accumulated
-  (ū_n), instead of springing back as it would with ρ_ε(ū).  From the natural state
-  (ū_0 = 0) in a single step it is exactly the paper's static problem (7)–(8), (21).
-  The dissipation μ∫p|Δū| is accumulated over the steps.
+  the slip *rate* and integrated by backward Euler.  From the natural state in one step it is
+  exactly the paper's static problem (7)–(8), (21).  (ρ_ε applied to the increment of the total
+  slip, ū − ū_n, would reset the spring at every step: a sticking zone under a steady
+  traction τ < μp would creep by ετ/μp per step, and the answer would depend on the step
+  count.)  The dissipation μ∫p|Δū_p| is summed over the steps.
 * **Fibres follow the deformation.**  The yarn directions are F¹a₁ and F²a₂; the shear angle
   γ = π/2 − ∠(F¹a₁, F²a₂) is :func:`solver.model.shear_angle` (the paper's φ), output per cell.
   Above ``forming.locking_angle`` the run warns and marks the cells.
@@ -59,8 +62,9 @@ from .model import QUADRATURE, TwoLayerModel, rho_eps, safe_norm, shear_angle
 from .solvers import ConvergenceError, NewtonSolver, outer_loop
 
 # A prescribed motion: (load factor t, points x of shape (3, n)) -> displacement (2, n).
-Path_ = Callable[[float, np.ndarray], np.ndarray]
+Motion = Callable[[float, np.ndarray], np.ndarray]
 
+SLIDING = 1e-6  # a step slides where it adds more than SLIDING ε of irreversible slip
 SERIES_FILE = "forming.xdmf"  # the time series, one time per load step
 
 
@@ -82,7 +86,8 @@ def svk_energy_density(u, *, S, kappa, R, thickness) -> ufl.core.expr.Expr:
 def slip_return(x: ufl.core.expr.Expr, eps) -> ufl.core.expr.Expr:
     """Δū_p = (1 − ε/|x|) x if |x| > ε, else 0: the irreversible part of the trial slip x, the
     minimiser Δū_p of (μp/2ε)|x − Δū_p|² + μp|Δū_p|, whose minimum is μp ρ_ε(x) (eq. 21)."""
-    return ufl.conditional(ufl.gt(ufl.dot(x, x), eps**2), (1.0 - eps / safe_norm(x, eps)) * x, 0 * x)
+    inelastic = (1.0 - eps / safe_norm(x, eps)) * x
+    return ufl.conditional(ufl.gt(ufl.dot(x, x), eps**2), inelastic, 0.0 * x)
 
 
 def stretch(u: ufl.core.expr.Expr, a: ufl.core.expr.Expr) -> ufl.core.expr.Expr:
@@ -145,9 +150,10 @@ class FormingModel(TwoLayerModel):
     """
 
     def __init__(
-        self, plate: Plate, cfg: Config, *, body_forces=None, path: Path_ | None = None
+        self, plate: Plate, cfg: Config, *, body_forces=None, path: Motion | None = None
     ) -> None:
         self._path = path
+        self.proportional = path is None  # the loads are t times their final values
         self.load = None  # set in _dirichlet, which the base class calls
         super().__init__(plate, cfg, body_forces=body_forces)
         prm = self.params
@@ -168,7 +174,9 @@ class FormingModel(TwoLayerModel):
         )
 
         self.elastic = sum(
-            svk_energy_density(ui, S=prm.S[a], kappa=prm.kappa[a], R=self.R, thickness=prm.thickness)
+            svk_energy_density(
+                ui, S=prm.S[a], kappa=prm.kappa[a], R=self.R, thickness=prm.thickness
+            )
             * self.dx
             for a, ui in enumerate((self.u1, self.u2))
         )
@@ -183,7 +191,9 @@ class FormingModel(TwoLayerModel):
         self.jacobian = fem.form(self.jacobian_ufl)
 
         self.pressure_ufl = finite_contact_pressure(self.u1, self.u2, eta=prm.eta, R=self.R)
-        self.pressure_expr = fem.Expression(self.pressure_ufl, self.P.element.interpolation_points())
+        self.pressure_expr = fem.Expression(
+            self.pressure_ufl, self.P.element.interpolation_points()
+        )
         self.shear_ufl = shear_angle(self.u1, self.u2, R=self.R)  # degrees
         self.shear_expr = fem.Expression(self.shear_ufl, self.Q.element.interpolation_points())
 
@@ -261,7 +271,7 @@ def build_model(
     cfg: Config,
     *,
     comm: MPI.Comm = MPI.COMM_WORLD,
-    path: Path_ | None = None,
+    path: Motion | None = None,
     plate: Plate | None = None,
 ) -> FormingModel:
     """Mesh the plate of ``cfg`` (or take ``plate``) and set up its forming model."""
@@ -302,10 +312,10 @@ class Probes:
         prm = m.params
         one = fem.Constant(m.mesh, default_scalar_type(1.0))
         self.area = self._sum(fem.form(one * m.dx))
-        x = m.slip_trial
-        sliding = ufl.conditional(ufl.gt(ufl.dot(x, x), prm.eps**2), 1.0, 0.0)
-        self.sliding = fem.form(sliding * m.dx)  # where the step adds irreversible slip
-        dp = slip_return(x, prm.eps)
+        dp = slip_return(m.slip_trial, prm.eps)  # the irreversible slip of the step
+        # sliding: where the step adds irreversible slip, more than round-off on |x| = ε
+        sliding = ufl.conditional(ufl.gt(ufl.dot(dp, dp), (SLIDING * prm.eps) ** 2), 1.0, 0.0)
+        self.sliding = fem.form(sliding * m.dx)
         self.dissipation = fem.form(prm.mu * m.p * ufl.sqrt(ufl.dot(dp, dp)) * m.dx)
         self.elastic = fem.form(m.elastic)
         self.gamma = fem.Function(m.Q, name="gamma (shear angle) [deg]")
@@ -378,10 +388,10 @@ def solve(
 ) -> FormingResult:
     """Raise the load factor from 0 to 1 in ``forming.steps`` increments, cutting on failure.
 
-    Each step: the new boundary values, the predictor u = u_n + (Δt/Δt_prev)(u_n − u_{n−1}),
-    then the pressure loop of §5.2 (Newton on the frozen-p problem, p ← p(u)).  A failed step
-    is undone and retried with half the increment; the increment grows back (doubling) up to
-    1/steps after each success.  Raises :class:`ConvergenceError` when it would fall below
+    Each step: the new boundary values, the predictor u = u_n + (Δt/Δt_prev)(u_n − u_{n−1})
+    (for proportional loading; u_n along a ``path``), then the pressure loop of §5.2 (Newton
+    on the frozen-p problem, p ← p(u)).  A failed step is undone and retried with half the
+    increment; the increment grows back (doubling) up to 1/steps after each success.  Raises :class:`ConvergenceError` when it would fall below
     ``forming.min_step``.
     """
     cfg = model.cfg
@@ -398,17 +408,20 @@ def solve(
     u, u_old, u_older = model.u.x.array, model.u_old.x.array, model.u_older.x.array
     p_saved = model.p.x.array.copy()
     warned = False
+    scale = 0.0
     try:
         while t < 1.0 - 1e-12:
             dt = min(dt, 1.0 - t)
             t0 = time.perf_counter()
             # The tolerance: atol_factor |F| at the last state lifted onto the new boundary
-            # values, a measure of this increment's load (not of the predictor's quality).
+            # values, a measure of an increment's load (not of the predictor's quality); the
+            # largest so far, so that a step that adds no load (a hold) has one too.
             model.set_load(t + dt)
             u[:] = u_old
             model.lift_boundary_values()
-            _set_atol(newton, cfg["solver"]["atol_factor"] * max(newton.residual_norm(), 1e-300))
-            if dt_prev > 0:
+            scale = max(scale, newton.residual_norm())
+            _set_atol(newton, cfg["solver"]["atol_factor"] * max(scale, 1e-300))
+            if dt_prev > 0 and model.proportional:  # a path need not continue as it went
                 u[:] = u_old + (dt / dt_prev) * (u_old - u_older)
                 model.u.x.scatter_forward()
             try:
@@ -580,7 +593,10 @@ def plot_shear_maps(
                                              edgecolors="red", linewidths=0.6))
         ax.autoscale_view()
         ax.set_aspect("equal")
-        text = f"d = {record['displacement']:.1f} mm, max |γ| = {record['max_shear_angle_deg']:.1f}°"
+        text = (
+            f"d = {record['displacement']:.1f} mm, "
+            f"max |γ| = {record['max_shear_angle_deg']:.1f}°"
+        )
         if "central_shear_angle_deg" in record:
             text += f", centre {record['central_shear_angle_deg']:.1f}°"
             if record.get("kinematic_shear_angle_deg") is not None:
@@ -628,7 +644,7 @@ def run(
     petsc_options: dict[str, Any] | None = None,
     quiet: bool = False,
     out: outputs.OutputDir | None = None,
-    path: Path_ | None = None,
+    path: Motion | None = None,
     plate: Plate | None = None,
 ):
     """Solve the forming case ``cfg``; with ``out``, write the time series and the figures.

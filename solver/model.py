@@ -86,7 +86,7 @@ def dual_friction_tangent(d, x, lam, *, mu_p, eps) -> ufl.core.expr.Expr:
 
 
 def disc_projection(x, radius) -> ufl.core.expr.Expr:
-    """P_B(x): the projection onto the disc |x| ≤ radius (Alart–Curnier; eq. 18 as x = P(x + rū))."""
+    """P_B(x): the projection onto the disc |x| ≤ radius (Alart–Curnier: λ = P_B(λ + r ū))."""
     return ufl.conditional(
         ufl.le(ufl.dot(x, x), radius**2), x, radius * x / safe_norm(x, radius)
     )
@@ -277,7 +277,8 @@ class TwoLayerModel:
             slides(prev), mu_p * prev / safe_norm(prev, eps) + tangent, stick
         )
         size = ufl.sqrt(ufl.dot(trial_lam, trial_lam))
-        projected = ufl.conditional(ufl.gt(size, mu_p), mu_p * trial_lam / ufl.max_value(size, 1e-300), trial_lam)
+        shrunk = mu_p * trial_lam / ufl.max_value(size, 1e-300)
+        projected = ufl.conditional(ufl.gt(size, mu_p), shrunk, trial_lam)  # onto |λ| ≤ μp
         points = L.element.interpolation_points()
         v, du = ufl.TestFunction(self.V), ufl.TrialFunction(self.V)
         dv, dd = ufl.split(v), ufl.split(du)
@@ -302,7 +303,7 @@ class TwoLayerModel:
         """The residual of exact friction or of the coupled pressure, which derive from no energy.
 
         Exact friction (Alart–Curnier): λ, the friction force per unit area on layer 2 (−λ on
-        layer 1), solves the complementarity λ = P_{B(μp)}(λ + r ū), which is (18) with p frozen;
+        layer 1), solves the complementarity λ = P_{B(μp)}(λ + r ū): (20), i.e. (18) with p frozen;
         the coupled pressure: μ p ∂ρ_ε(ū)·v̄ with p the unknown p = Π p(u) (not the derivative of
         an energy with p(u) inside, which would add the spurious term μ ρ_ε(ū) p'(u)v).
         """
@@ -393,7 +394,7 @@ class TwoLayerModel:
 
     def _multiplier_dirichlet(self) -> list[fem.DirichletBC]:
         """λ_j = 0 where both layers' component j is prescribed: there ū_j is given, and the
-        friction force is indistinguishable from the support reaction (λ_j would be undetermined)."""
+        friction force is indistinguishable from the support reaction (λ_j is undetermined)."""
         fdim = self.mesh.topology.dim - 1
         bcs = []
         for comp in range(2):

@@ -250,12 +250,15 @@ class OutputDir:
         if self.comm.rank == 0:
             (self.tmp / name).write_text(json.dumps(data, indent=2, default=_jsonable) + "\n")
 
-    def commit(self, *, failed: bool = False, keep_failed: bool = False) -> None:
+    def commit(
+        self, *, failed: bool = False, keep_failed: bool = False, replaces: tuple[str, ...] = ()
+    ) -> None:
         """Rename everything into place (the summary last) and remove the temporary folder.
 
-        ``failed``: the run did not converge; fields written during it (e.g. the series) are
-        dropped, or with ``keep_failed`` renamed to ``*.FAILED.xdmf``.  SIGINT and SIGTERM wait
-        until the renaming is done."""
+        ``replaces``: earlier files (e.g. :data:`RESULT_FILES`) removed if this commit does not
+        bring them.  ``failed``: the run did not converge; fields written during it (e.g. the
+        series) are dropped, or with ``keep_failed`` renamed to ``*.FAILED.xdmf``.  SIGINT and
+        SIGTERM wait until the renaming is done."""
         self.comm.barrier()
         if self.comm.rank == 0:
             with _signals_deferred():
@@ -265,11 +268,12 @@ class OutputDir:
                     (n for n in os.listdir(self.tmp) if n != LOCK_FILE),
                     key=lambda n: (n == SUMMARY_FILE, n.endswith(".xdmf"), n),
                 )
-                (self.path / SUMMARY_FILE).unlink(missing_ok=True)  # incomplete from here on
+                if SUMMARY_FILE in names:  # incomplete from here on, until the new one lands
+                    (self.path / SUMMARY_FILE).unlink(missing_ok=True)
                 for name in names:
                     if name != SUMMARY_FILE:
                         os.replace(self.tmp / name, self.path / name)
-                for stale in sorted(set(RESULT_FILES) - set(names)):
+                for stale in sorted(set(replaces) - set(names)):
                     (self.path / stale).unlink(missing_ok=True)
                 if SUMMARY_FILE in names:
                     os.replace(self.tmp / SUMMARY_FILE, self.path / SUMMARY_FILE)

@@ -23,7 +23,15 @@ from . import mesh as plate_mesh
 from . import outputs
 from .config import Config, InputError
 from .model import TwoLayerModel
-from .solvers import ConvergenceError, NewtonSolver, OuterResult, coupled_solve, outer_loop
+from .solvers import (
+    ConvergenceError,
+    NewtonSolver,
+    OuterResult,
+    PrimalDualNewtonSolver,
+    SubstitutionSolver,
+    coupled_solve,
+    outer_loop,
+)
 
 
 @dataclass
@@ -99,22 +107,16 @@ def run(
     )
     _fault_hook(comm)
     options = {**cfg["solver"]["petsc"], **(petsc_options or {})}
-    newton = NewtonSolver(
-        model.residual,
-        model.jacobian,
-        model.u,
-        model.bcs,
-        options=options,
-        atol_factor=cfg["solver"]["atol_factor"],
-    )
+    newton = inner_solver(model, cfg, options=options)
     checked = False
 
     def check_options() -> None:  # after a solve PETSc has read every option it will read
         nonlocal checked
         if not checked:
             checked = True
-            unused = unused_petsc_options(newton.prefix, options)
-            if unused:
+            unused = unused_petsc_options(newton.prefix, options) or []
+            unused = [k for k in unused if all(k in u for u in comm.allgather(unused))]
+            if unused:  # the same decision on every rank: unused on all of them
                 raise InputError(_unused_message(unused) + "; nothing written")
 
     def step(k: int) -> None:
@@ -131,21 +133,15 @@ def run(
                 log(f"warpweft: {err}; falling back to the outer pressure loop")
                 fallback = str(err)
                 newton.destroy()
+                outer_cfg = cfg.with_overrides({"contact.pressure": "outer"})
                 model = build_model(
-                    cfg.with_overrides({"contact.pressure": "outer"}),
+                    outer_cfg,
                     comm=comm,
                     body_forces=body_forces,
                     plate=model.plate,
                     **model_options,
                 )
-                newton = NewtonSolver(
-                    model.residual,
-                    model.jacobian,
-                    model.u,
-                    model.bcs,
-                    options=options,
-                    atol_factor=cfg["solver"]["atol_factor"],
-                )
+                newton = inner_solver(model, outer_cfg, options=options)
         if not model.coupled:
             result = outer_loop(
                 model,
@@ -184,6 +180,23 @@ def run(
         "wall_time_s": comm.allreduce(time.perf_counter() - t0, op=MPI.MAX),
     }
     return sim
+
+
+def inner_solver(model: TwoLayerModel, cfg: Config, *, options: dict[str, Any]) -> NewtonSolver:
+    """The solver of the reduced problem that ``solver.inner`` names (see config.py)."""
+    inner = cfg["solver"]["inner"]
+    smooth = not (model.exact or model.coupled or model.nodal)  # regularised, Gauss points
+    if inner in ("primal-dual", "substitution") and not smooth:
+        raise InputError(
+            f"solver.inner = {inner!r} needs contact.friction = 'regularised', "
+            "contact.pressure = 'outer' and the Gauss-point friction"
+        )
+    kwargs = {"options": options, "atol_factor": cfg["solver"]["atol_factor"]}
+    if inner == "substitution":
+        return SubstitutionSolver(model, **kwargs)
+    if inner == "primal-dual" or (inner == "auto" and smooth):
+        return PrimalDualNewtonSolver(model, **kwargs)
+    return NewtonSolver(model.residual, model.jacobian, model.u, model.bcs, **kwargs)
 
 
 def failure_summary(cfg: Config, err: ConvergenceError, *, comm: MPI.Comm) -> dict[str, Any]:

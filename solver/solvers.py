@@ -179,7 +179,13 @@ class SubstitutionSolver(NewtonSolver):
     absolute |F| as Newton (the same answer); the linear rate makes that many steps at small ε.
     """
 
-    PETSC: dict[str, Any] = {"snes_linesearch_type": "basic", "snes_max_it": 5000}
+    # symmetric positive definite operator: MUMPS Cholesky, as primal-dual Newton
+    PETSC: dict[str, Any] = {
+        "snes_linesearch_type": "basic",
+        "snes_max_it": 5000,
+        "snes_stol": 1e-14,  # a round-off increment; at a linear rate a larger one is no test
+        "pc_type": "cholesky",
+    }
 
     def __init__(self, model: TwoLayerModel, *, options=None, atol_factor: float = 1e-9) -> None:
         super().__init__(
@@ -204,13 +210,15 @@ class PrimalDualNewtonSolver(NewtonSolver):
     """
 
     # The Jacobian is symmetric positive definite: MUMPS Cholesky (half LU's work), and CG
-    # preconditioned by the last factorisation, refactorised only when CG needs > refactor_its.
+    # preconditioned by the last factorisation.  It is kept at the start of a solve (the next
+    # outer step) and where Newton converges fast (|F| fell by reuse_drop), while CG needs at
+    # most refactor_its iterations with it; else the Jacobian is factorised afresh.
     PETSC: dict[str, Any] = {
         "snes_linesearch_type": "basic",
         "snes_max_linear_solve_fail": 1000,
         "ksp_type": "cg",
-        "ksp_rtol": 1e-8,
-        "ksp_max_it": 40,
+        "ksp_rtol": 1e-6,
+        "ksp_max_it": 15,
         "pc_type": "cholesky",
     }
 
@@ -221,10 +229,12 @@ class PrimalDualNewtonSolver(NewtonSolver):
         options=None,
         atol_factor: float = 1e-9,
         refactor_its: int = 8,
+        reuse_drop: float = 0.1,
     ) -> None:
         self.pd = model.primal_dual()
-        self._first = True
-        self.refactor_its = refactor_its
+        self._first = self._new_solve = True
+        self._last_fnorm = 0.0
+        self.refactor_its, self.reuse_drop = refactor_its, reuse_drop
         self.factorisations = 0
         super().__init__(
             model.residual,
@@ -237,26 +247,36 @@ class PrimalDualNewtonSolver(NewtonSolver):
         # The preconditioning matrix is a copy of the Jacobian, renewed only to refactorise:
         # while it is unchanged PCSetUp keeps the factorisation (and SNES cannot reset that).
         self.P = fem_petsc.create_matrix(self.pd.jacobian)
+        fem_petsc.assemble_matrix(self.P, self.pd.jacobian, bcs=self.bcs)  # the pattern
         self.P.assemble()
         self.snes.setJacobian(self._J, self.A, self.P)
 
     def _J(self, snes: PETSc.SNES, x: PETSc.Vec, A: PETSc.Mat, P: PETSc.Mat) -> None:
+        if P.handle != self.P.handle:  # not SNES (roundoff_floor): the Jacobian at the last λ
+            return super()._J(snes, x, A, P)
         t0 = time.perf_counter()
         self._copy_in(x)
         self.pd.update(first=self._first)
         ksp = snes.getKSP()
+        fnorm = snes.getFunctionNorm()
         refactor = (
             self._first
             or ksp.getType() == PETSc.KSP.Type.PREONLY
             or ksp.getIterationNumber() > self.refactor_its
             or ksp.getConvergedReason() < 0
+            or not (self._new_solve or fnorm <= self.reuse_drop * self._last_fnorm)
         )
-        self._first = False
+        self._first = self._new_solve = False
+        self._last_fnorm = fnorm
         self.assemble_time += time.perf_counter() - t0
         super()._J(snes, x, A, A)
         if refactor:
             self.factorisations += 1
             A.copy(P, structure=PETSc.Mat.Structure.SAME_NONZERO_PATTERN)
+
+    def solve(self) -> tuple[int, int, float]:
+        self._new_solve = True
+        return super().solve()
 
     def destroy(self) -> None:
         super().destroy()

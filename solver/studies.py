@@ -67,6 +67,7 @@ class Sweep:
         newtons[1].snes.setObjective(objective)
         self.newton = _Fallback(*newtons)
         self.solves = 0
+        self.theta = float(cfg["material"]["theta"])
 
     def __enter__(self) -> Sweep:
         return self
@@ -93,6 +94,7 @@ class Sweep:
         outputs.summarise() with the parameters, the iteration counts and ``reaction_x``."""
         prm = self.model.params
         if theta is not None:
+            self.theta = float(theta)
             prm.theta.value = math.radians(theta)
         for constant, value in ((prm.eta, eta), (prm.mu, mu), (prm.eps, eps)):
             if value is not None:
@@ -101,7 +103,7 @@ class Sweep:
         self.solves += 1
         summary = outputs.summarise(self.model)
         row = {
-            "theta": math.degrees(float(prm.theta.value)),
+            "theta": self.theta,  # degrees, as given (not through radians and back)
             "eta": float(prm.eta.value),
             "mu": float(prm.mu.value),
             "eps": float(prm.eps.value),

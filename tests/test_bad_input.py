@@ -168,11 +168,20 @@ BAD: dict[str, Bad] = {
     "unknown-petsc-option": Bad(
         ("paper-slip", *SMALL, "-snes_rtoll", "1e-8"), ("-snes_rtoll", "never used", "PETSc")
     ),
+    "petsc-bad-value": Bad(
+        ("paper-slip", *SMALL, "-snes_max_it", "abc"), ("-snes_max_it abc", "no integer value")
+    ),
+    "petsc-unknown-type": Bad(
+        ("paper-slip", *SMALL, "-snes_type", "foo"), ("-snes_type foo", "SNES type foo")
+    ),
+    "petsc-unknown-solver-package": Bad(
+        ("paper-slip", *SMALL, "-pc_factor_mat_solver_type", "foo"), ("solver type foo",)
+    ),
 }
 
 # Under mpirun (--np 2): bad input found on rank 0 (the mesh), on every rank (the
 # configuration) and by PETSc after the first solve: still one line, exit 2, nothing written.
-BAD_NP2 = ("eta-negative", "mesh-without-groups", "unknown-petsc-option")
+BAD_NP2 = ("eta-negative", "mesh-without-groups", "unknown-petsc-option", "petsc-unknown-type")
 
 
 @pytest.fixture(scope="module")

@@ -16,7 +16,7 @@ import ufl
 from dolfinx import fem
 from mpi4py import MPI
 
-from conftest import cli
+from conftest import cli, mpirun
 from solver import config, outputs, simulation, solvers
 from solver.model import TwoLayerModel
 
@@ -34,7 +34,8 @@ def epsilon_study():
     comm = MPI.COMM_WORLD
     base = config.load("paper-slip").with_overrides(SLIDING)
     plate = simulation.build_model(base).plate
-    exact = simulation.run(base.with_overrides({"contact.friction": "exact"}), plate=plate, quiet=True)
+    exact_cfg = base.with_overrides({"contact.friction": "exact"})
+    exact = simulation.run(exact_cfg, plate=plate, quiet=True)
     model = TwoLayerModel(plate, base.with_overrides({"contact.friction_quadrature": "vertex"}))
     newton = solvers.NewtonSolver(
         model.residual, model.jacobian, model.u, model.bcs, atol_factor=TIGHT["solver.atol_factor"]
@@ -92,20 +93,40 @@ def test_exact_rejects_gauss_quadrature() -> None:
 
 
 @pytest.mark.serial_only
-def test_cli_exact_reports_coulomb(tmp_path) -> None:
-    out = tmp_path / "exact"
+@pytest.mark.parametrize(("flag", "key", "value"), [("--friction", "friction", "exact"),
+                                                   ("--pressure", "pressure", "coupled")])
+def test_cli_reports_coulomb(tmp_path, flag: str, key: str, value: str) -> None:
+    out = tmp_path / value
     proc = cli(
-        "run", "paper-slip", "--theta", "30", "--friction", "exact", "--nx", "12", "--ny", "6",
+        "run", "paper-slip", "--theta", "30", flag, value, "--nx", "12", "--ny", "6",
         "--quiet", "--out", str(out),
     )
     assert proc.returncode == 0, proc.stderr
     summary = json.loads((out / "summary.json").read_text())
     assert summary["converged"]
-    assert summary["parameters"]["contact"]["friction"] == "exact"
+    assert summary["parameters"]["contact"][key] == value
     assert set(summary["coulomb"]) >= {
         "max_traction_ratio", "stick_fraction", "slip_fraction", "slip_misalignment"
     }
-    assert summary["coulomb"]["max_traction_ratio"] <= 1.0 + summary["parameters"]["solver"]["outer_tol"]
+    eps_p = summary["parameters"]["solver"]["outer_tol"]
+    assert summary["coulomb"]["max_traction_ratio"] <= 1.0 + eps_p
+
+
+@pytest.mark.serial_only
+def test_exact_on_two_ranks_matches_serial(tmp_path) -> None:
+    args = ("run", "paper-slip", "--theta", "30", "--friction", "exact", "--nx", "12", "--ny", "6",
+            "--eta", "0.187", "--quiet")
+    runs = {}
+    for n in (1, 2):
+        out = tmp_path / f"np{n}"
+        proc = cli(*args, "--out", str(out)) if n == 1 else mpirun(n, *args, "--out", str(out))
+        assert proc.returncode == 0, proc.stderr
+        runs[n] = json.loads((out / "summary.json").read_text())
+    assert runs[2]["ranks"] == 2
+    serial, parallel = runs[1], runs[2]
+    assert parallel["reaction_right"]["x"] == pytest.approx(serial["reaction_right"]["x"], rel=1e-10)
+    for key in ("stick_fraction", "slip_fraction", "max_traction_ratio"):
+        assert parallel["coulomb"][key] == pytest.approx(serial["coulomb"][key], abs=1e-10), key
 
 
 @pytest.mark.serial_only
@@ -114,3 +135,60 @@ def test_cli_bad_friction_is_input_error(tmp_path) -> None:
     assert proc.returncode == 2
     assert proc.stderr.count("\n") == 1 and "--friction" in proc.stderr
     assert not (tmp_path / "x").exists()
+
+
+# --- the coupled pressure -----------------------------------------------------------------------
+
+SMALL = {"plate.nx": 12, "plate.ny": 6, "material.theta": 30.0}
+
+
+@pytest.mark.parametrize(
+    ("case", "overrides"),
+    [("paper", SMALL), ("paper-slip", SMALL), ("paper-slip", {**SMALL, "contact.eta": 0.187})],
+    ids=["paper", "paper-slip", "sliding"],
+)
+def test_coupled_pressure_matches_the_outer_loop(case: str, overrides: dict) -> None:
+    """p = Π p(u) inside Newton is the fixed point of the outer loop: the same discrete problem,
+    so the solutions differ by less than the loop's tolerance ε_p."""
+    comm = MPI.COMM_WORLD
+    cfg = config.load(case).with_overrides(overrides)
+    plate = simulation.build_model(cfg).plate
+    outer = simulation.run(cfg, plate=plate, quiet=True)
+    coupled_cfg = cfg.with_overrides({"contact.pressure": "coupled"})
+    coupled = simulation.run(coupled_cfg, plate=plate, quiet=True)
+    assert coupled.summary["pressure_coupling"] == {"requested": "coupled", "used": "coupled"}
+    assert coupled.summary["outer_iterations"] == 1
+    a, b = coupled.model, outer.model
+    diff = fem.form((ufl.dot(a.u1 - b.u1, a.u1 - b.u1) + ufl.dot(a.u2 - b.u2, a.u2 - b.u2)) * a.dx)
+    size = fem.form((ufl.dot(b.u1, b.u1) + ufl.dot(b.u2, b.u2)) * a.dx)
+    eps_p = cfg["solver"]["outer_tol"]
+    assert _norm(comm, diff) / _norm(comm, size) < eps_p
+    dp = fem.form((a.p - b.p) ** 2 * a.dx)
+    assert _norm(comm, dp) / _norm(comm, fem.form(b.p**2 * a.dx)) < eps_p
+    rx = outer.summary["reaction_right"]["x"]
+    assert coupled.summary["reaction_right"]["x"] == pytest.approx(rx, rel=eps_p)
+
+
+def test_coupled_failure_falls_back_to_the_outer_loop(monkeypatch) -> None:
+    def fail(model, newton, *, log):
+        raise solvers.ConvergenceError("coupled Newton did not converge: forced", [])
+
+    monkeypatch.setattr(simulation, "coupled_solve", fail)
+    cfg = config.load("paper-slip").with_overrides({**SMALL, "contact.pressure": "coupled"})
+    sim = simulation.run(cfg, quiet=True)
+    assert sim.summary["pressure_coupling"] == {
+        "requested": "coupled",
+        "used": "outer",
+        "coupled_failure": "coupled Newton did not converge: forced",
+    }
+    assert not sim.model.coupled and sim.summary["converged"]
+    reference = simulation.run(cfg.with_overrides({"contact.pressure": "outer"}), quiet=True)
+    rx = reference.summary["reaction_right"]["x"]
+    assert sim.summary["reaction_right"]["x"] == pytest.approx(rx, rel=1e-12)  # round-off
+
+
+def test_exact_with_coupled_pressure_is_refused() -> None:
+    with pytest.raises(config.InputError, match="contact.pressure"):
+        config.load("paper").with_overrides(
+            {"contact.friction": "exact", "contact.pressure": "coupled"}
+        )

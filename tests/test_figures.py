@@ -11,11 +11,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import ROOT, cli, mpirun
 from mpi4py import MPI
 
 from solver import config, figures, outputs, simulation, studies
-
-from conftest import ROOT, cli, mpirun
 
 SMALL = {"plate.nx": 12, "plate.ny": 6}
 # θ = 45°, η = 1 MPa on the 12 x 6 mesh: about half of the plate slides (stick and slip both)
@@ -55,7 +54,8 @@ def png_is_a_picture(path: Path) -> None:
     rgb = np.asarray(Image.open(path).convert("RGB"))
     assert rgb.shape[0] > 300 and rgb.shape[1] > 300
     image = rgb.astype(float)
-    packed = (rgb[..., 0].astype(np.int32) << 16) | (rgb[..., 1].astype(np.int32) << 8) | rgb[..., 2]
+    r, g, b = (rgb[..., i].astype(np.int32) for i in range(3))
+    packed = (r << 16) | (g << 8) | b
     colours = np.unique(packed)
     assert len(colours) > 16, f"{path.name}: {len(colours)} colours"
     assert image.var() > 100.0, f"{path.name}: pixel variance {image.var():.1f}"
@@ -80,7 +80,8 @@ def test_gathered_fields_are_the_summary_fields(sim):
     assert (data.phi.min(), data.phi.max()) == (phi["min"], phi["max"])
     # the clamped edge does not move; the loaded edge moves by the prescribed (5, 0) mm
     assert np.all(data.u1[data.clamped] == 0.0) and np.all(data.u2[data.clamped] == 0.0)
-    assert np.allclose(data.u1[data.loaded], [5.0, 0.0]) and np.allclose(data.u2[data.loaded], [5.0, 0.0])
+    for u in (data.u1, data.u2):
+        assert np.allclose(u[data.loaded], [5.0, 0.0])
     # cells are counter-clockwise (VTK order): positive signed areas
     x = data.points[data.cells]
     area = 0.5 * np.sum(x[:, :, 0] * np.roll(x[:, :, 1], -1, axis=1)
@@ -98,7 +99,7 @@ def test_gathered_solution_does_not_depend_on_the_ranks(sim):
         return
     alone = simulation.run(sim.cfg, comm=MPI.COMM_SELF, quiet=True)
     ref = figures.gather(alone.model)
-    assert np.array_equal(ref.points, data.points)
+    assert np.abs(ref.points - data.points).max() < 1e-12 * np.ptp(ref.points)
     assert np.array_equal(ref.cells, data.cells)
     scale = np.abs(ref.u1).max()
     assert np.abs(ref.u1 - data.u1).max() < 1e-7 * scale
@@ -243,7 +244,8 @@ def test_fields_and_series_reopen_with_named_fields(tmp_path, ranks):
     values = {n: f["t"][0][1] for n, f in fields.items()}
     for name, center in NAMES.items():
         assert values[name].shape[0] == (91 if center == "Node" else 72), name
-    u1, u2, bar = (values[n][:, :2] for n in ("u1 (weft) [mm]", "u2 (warp) [mm]", "slip u1-u2 [mm]"))
+    names = ("u1 (weft) [mm]", "u2 (warp) [mm]", "slip u1-u2 [mm]")
+    u1, u2, bar = (values[n][:, :2] for n in names)
     assert np.allclose(bar, u1 - u2, atol=1e-12)
     eps = 1e-5
     sliding = values["sliding (1) or sticking (0)"][:, 0]

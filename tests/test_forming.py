@@ -117,6 +117,33 @@ def test_rigid_rotation_is_stress_and_slip_free(comm):
     assert abs(last["max_shear_angle_deg"]) < 1e-6
 
 
+def test_holding_the_load_changes_nothing(comm):
+    """Pull to 30 mm over half the steps, then hold: the sliding stops and nothing creeps (the
+    spring of ρ_ε is not reset at each step: the irreversible slip is the state variable)."""
+    cfg = _bias(**{"plate.nx": 12, "plate.ny": 6, "forming.steps": 8})
+    L = cfg["plate"]["length"]
+    d = forming.loaded_displacement(cfg)
+
+    def pull_then_hold(t, x):
+        return np.vstack([min(2.0 * t, 1.0) * d * x[0] / L, 0.0 * x[0]])
+
+    model = forming.build_model(cfg, comm=comm, path=pull_then_hold)
+    states = []
+    result = forming.solve(model, log=lambda m: None,
+                           on_step=lambda r: states.append(_owned(model).copy()))
+    t = [s["load_factor"] for s in result.steps]
+    end = next(i for i, ti in enumerate(t) if ti >= 0.5 - 1e-12)  # the pull is complete
+    assert len(t) - end - 1 >= 3
+    assert result.steps[end]["slip_fraction"] > 0.05
+    dissipated = sum(s["dissipation_step"] for s in result.steps[: end + 1])
+    assert dissipated > 0
+    size = _norm(comm, states[end])
+    for s, state in zip(result.steps[end + 1 :], states[end + 1 :], strict=True):
+        assert s["slip_fraction"] == 0.0
+        assert s["dissipation_step"] < 1e-12 * dissipated
+        assert _norm(comm, state - states[end]) < 1e-12 * size
+
+
 # --- the bias-extension test ---------------------------------------------------------------------
 
 
@@ -129,7 +156,8 @@ def test_kinematic_formula():
         0.0, abs=1e-12
     )
     limit = (math.sqrt(2.0) - 1.0) * D
-    assert forming.kinematic_shear_angle(length=H, width=W, displacement=limit) == pytest.approx(90.0)
+    locked = forming.kinematic_shear_angle(length=H, width=W, displacement=limit)
+    assert locked == pytest.approx(90.0)
     assert forming.kinematic_shear_angle(length=H, width=W, displacement=limit + 1.0) is None
     d = 1e-4
     small = forming.kinematic_shear_angle(length=H, width=W, displacement=d)
@@ -202,10 +230,11 @@ def test_parallel_equals_serial(comm):
 @pytest.mark.serial_only
 def test_cli_bias_extension(tmp_path):
     out = tmp_path / "be"
-    proc = cli("run", "bias-extension", "--nx", "16", "--ny", "8", "--out", str(out))
+    args = ("--nx", "16", "--ny", "8", "--steps", "12", "--out", str(out))
+    proc = cli("run", "bias-extension", *args)
     assert proc.returncode == 0, proc.stderr
     steps = re.findall(r"^step +\d+: load .*max gamma", proc.stdout, flags=re.M)
-    assert len(steps) >= 30  # one line per accepted step
+    assert len(steps) >= 12  # one line per accepted step
     assert "locking angle" in proc.stdout  # 40° is passed at the end
     s = json.loads((out / "summary.json").read_text())
     assert len(s["steps"]) == len(steps)
@@ -215,7 +244,8 @@ def test_cli_bias_extension(tmp_path):
         forming.kinematic_shear_angle(length=200.0, width=100.0, displacement=30.0)
     )
     assert abs(s["central_shear_angle_deg"] - s["kinematic_shear_angle_deg"]) < 5.0
-    for name in ("force_displacement.png", "shear_angle_maps.png", "forming.xdmf", "fields.xdmf"):
+    figures = ("force_displacement.png", "shear_angle_maps.png", "central_shear_angle.png")
+    for name in (*figures, "forming.xdmf", "fields.xdmf"):
         assert (out / name).is_file()
     times = re.findall(r'<Time Value="([^"]+)"', (out / "forming.xdmf").read_text())
     assert len(set(times)) == len(steps)

@@ -32,7 +32,9 @@ CASE = {
 
 
 def exact_solution(x) -> tuple[ufl.core.expr.Expr, ufl.core.expr.Expr]:
-    u2 = 0.01 * ufl.as_vector([ufl.sin(1.3 * x[0] + 0.4 * x[1]), x[0] * ufl.cos(0.7 * x[0] - 1.1 * x[1])])
+    u2 = 0.01 * ufl.as_vector(
+        [ufl.sin(1.3 * x[0] + 0.4 * x[1]), x[0] * ufl.cos(0.7 * x[0] - 1.1 * x[1])]
+    )
     slip = ufl.as_vector(
         [0.02 + 0.005 * ufl.sin(2.0 * x[0] + x[1]), 0.01 + 0.005 * ufl.cos(x[0] - 2.0 * x[1])]
     )
@@ -64,7 +66,9 @@ def body_forces(cfg: config.Config, x) -> tuple[ufl.core.expr.Expr, ufl.core.exp
 
 def errors(cell: str, n: int) -> tuple[float, float, float]:
     """(h, ‖u_h − u‖_L², |u_h − u|_H¹) summed over both layers."""
-    cfg = config.load("paper-slip").with_overrides({**CASE, "plate.nx": n, "plate.ny": n, "plate.cell": cell})
+    cfg = config.load("paper-slip").with_overrides(
+        {**CASE, "plate.nx": n, "plate.ny": n, "plate.cell": cell}
+    )
     plate = simulation.build_model(cfg).plate
     x = ufl.SpatialCoordinate(plate.mesh)
     sim = simulation.run(

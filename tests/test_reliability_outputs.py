@@ -50,7 +50,7 @@ def test_commit_replaces_the_result_set(shared: Path, comm: MPI.Comm) -> None:
     od = outputs.OutputDir(out, comm)
     od.write_fields([f], domain)
     od.write_json(outputs.SUMMARY_FILE, {"converged": True})
-    od.commit()
+    od.commit(replaces=outputs.RESULT_FILES)
     # the stale failed fields are gone, the user's own file is kept, no .partial-* remains
     assert _listing(out, comm) == ["fields.h5", "fields.xdmf", "notes.txt", "summary.json"]
     with io.XDMFFile(comm, out / "fields.xdmf", "r") as xdmf:
@@ -69,7 +69,7 @@ def test_failed_commit(shared: Path, comm: MPI.Comm, keep: bool) -> None:
     od = outputs.OutputDir(out, comm)
     od.write_fields([f], domain, name=outputs.SERIES_FILE)
     od.write_json(outputs.SUMMARY_FILE, {"converged": False})
-    od.commit(failed=True, keep_failed=keep)
+    od.commit(failed=True, keep_failed=keep, replaces=outputs.RESULT_FILES)
     series_failed = outputs.failed_name(outputs.SERIES_FILE)
     expected = ["summary.json"]
     if keep:

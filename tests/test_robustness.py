@@ -87,7 +87,8 @@ def test_pressure_loop_failure_exits_3(tmp_path: Path) -> None:
     proc = cli("run", str(case), *SMALL[1:], "--out", str(out))
     assert proc.returncode == 3, proc.stderr
     assert "Traceback" not in proc.stderr and len(proc.stderr.strip().splitlines()) == 1
-    assert "did not converge in 1 outer steps" in proc.stderr
+    for phrase in ("did not converge in 1 outer steps", "outer step 1: Newton CONVERGED", "|F| ="):
+        assert phrase in proc.stderr, (phrase, proc.stderr)
     assert sorted(os.listdir(out)) == ["summary.json"]
     summary = json.loads((out / "summary.json").read_text())
     assert summary["converged"] is False and len(summary["history"]) == 1
@@ -113,29 +114,43 @@ def test_keep_failed(tmp_path: Path) -> None:
 BIG = ("paper-slip", "--nx", "100", "--ny", "50")
 
 
-def _interrupt(out: Path, sig: int, *, np: int = 1, delay: float = 0.5):
-    """Start a run big enough to last seconds, wait until it is solving, send ``sig``."""
+def _interrupt(out: Path, sig: int, *, np: int = 1, delay: float = 0.5, group: bool = False):
+    """Start a run big enough to last seconds, wait until it is solving, send ``sig`` (with
+    ``group``, to the whole process group, as Ctrl-C in a terminal does)."""
     cmd = [sys.executable, "-m", "solver", "run", *BIG, "--np", str(np), "--out", str(out)]
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
     proc = subprocess.Popen(
-        cmd, cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
-    )
+        cmd, cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        start_new_session=group,
+    )  # fmt: skip
     first = proc.stdout.readline()  # "warpweft: case ..." once the mesh is built
     assert first.startswith("warpweft: case"), (first, proc.stderr.read() if not first else "")
     assert any(p.name.startswith(".partial-") for p in out.iterdir())  # mid-run
     time.sleep(delay)
-    proc.send_signal(sig)
+    if group:
+        os.killpg(proc.pid, sig)
+    else:
+        proc.send_signal(sig)
     stdout, stderr = proc.communicate(timeout=120)
     return proc.returncode, first + stdout, stderr
 
 
-@pytest.mark.parametrize("np", [1, 2])
-@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
-def test_interrupt(sig: int, np: int, tmp_path: Path) -> None:
+@pytest.mark.parametrize(
+    ("sig", "np", "group"),
+    [
+        (signal.SIGINT, 1, False),
+        (signal.SIGTERM, 1, False),
+        (signal.SIGTERM, 2, False),
+        (signal.SIGINT, 1, True),
+        (signal.SIGINT, 2, True),
+    ],
+    ids=["SIGINT", "SIGTERM", "SIGTERM-np2", "ctrl-c", "ctrl-c-np2"],
+)
+def test_interrupt(sig: int, np: int, group: bool, tmp_path: Path) -> None:
     """One line, exit 128 + signal, earlier results untouched, no .partial-* left behind."""
     out = tmp_path / "out"
     before = good_run(out)
-    code, stdout, stderr = _interrupt(out, sig, np=np)
+    code, stdout, stderr = _interrupt(out, sig, np=np, group=group)
     assert code == 128 + sig, (code, stderr)
     assert "Traceback" not in stderr
     assert stderr.strip().splitlines() == [
@@ -201,7 +216,7 @@ def test_fault_on_one_rank_aborts_all(tmp_path: Path) -> None:
     t0 = time.perf_counter()
     proc = cli(
         "run", *SMALL, "--np", "2", "--out", str(tmp_path / "out"),
-        env={"WARPWEFT_FAULT_RANK": "1"}, timeout=120,
+        env={"WARPWEFT_FAULT_RANK": "1"}, timeout=90,
     )  # fmt: skip
     elapsed = time.perf_counter() - t0
     assert proc.returncode != 0
@@ -248,7 +263,9 @@ def test_two_runs_identical(summaries) -> None:
 
 def test_serial_equals_two_ranks(summaries) -> None:
     """Every numeric leaf equal to 1e-10 relative; leaves that are zero up to round-off in
-    both runs (below 1e-12) compared absolutely; strings and booleans exactly."""
+    both runs (below 1e-12) compared absolutely, and so is |dp|/|p| of each outer step, which
+    is relative to |p| already (at convergence it is a difference of nearly equal pressures);
+    strings and booleans exactly."""
     a, b = (dict(leaves(summaries[k])) for k in ("serial", "two-ranks"))
     assert a.keys() == b.keys()
     assert b[".ranks"] == 2 and a[".ranks"] == 1
@@ -261,6 +278,8 @@ def test_serial_equals_two_ranks(summaries) -> None:
             assert x == y, key
         elif max(abs(x), abs(y)) < 1e-12:
             assert abs(x - y) < 1e-12, (key, x, y)
+        elif key.endswith(".pressure_change"):
+            assert abs(x - y) < 1e-10, (key, x, y)
         else:
             assert math.isclose(x, y, rel_tol=1e-10, abs_tol=0.0), (key, x, y)
             compared += 1

@@ -1,0 +1,170 @@
+"""The inner solvers and the benchmark (issue 5): primal-dual Newton and the paper's successive
+substitution (eq. 25) give plain Newton's answer; the primal-dual tangent is Newton's where
+λ = μp ū/|ū| and the substitution operator where λ = 0; ``bench --quick`` writes its JSON."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from conftest import cli
+from dolfinx.fem import petsc as fem_petsc
+from mpi4py import MPI
+
+from solver import config, simulation
+from solver.solvers import NewtonSolver, PrimalDualNewtonSolver, SubstitutionSolver
+
+SMALL = {"plate.nx": 12, "plate.ny": 6}
+# paper-slip at |F| ≤ 1e-11 |F(u₀)|: along a slip direction only the elastic stiffness (~e E ≈ 1e4
+# N/mm) holds a node, so the default 1e-9 leaves ~1e-8 mm in u, too coarse to compare slips of
+# ~1e-5 mm.  The paper case (stiffness μp/ε ~ 1e11 N/mm per node) cannot go below ~1e-9: round-off.
+TIGHT = {"paper-slip": {"solver.atol_factor": 1e-11}, "paper": {}}
+FIGURES = ("max_slip", "slip_area_fraction", "elastic_energy", "friction_dissipation")
+
+
+def _solve(case: str, inner: str):
+    overrides = {**SMALL, **TIGHT[case], "solver.inner": inner}
+    return simulation.run(config.load(case).with_overrides(overrides), quiet=True)
+
+
+@pytest.fixture(scope="module")
+def newton_lu():
+    """Plain Newton with MUMPS LU, the reference: paper-slip (θ = 30°) and paper."""
+    return {case: _solve(case, "newton").summary for case in ("paper-slip", "paper")}
+
+
+@pytest.mark.parametrize("case", ["paper-slip", "paper"])
+@pytest.mark.parametrize("inner", ["primal-dual", "substitution", "auto"])
+def test_same_answer_as_newton(newton_lu, case, inner):
+    s = _solve(case, inner).summary
+    ref = newton_lu[case]
+    assert s["converged"]
+    reaction = np.array([s["reaction_right"][k] for k in "xy"])
+    expected = np.array([ref["reaction_right"][k] for k in "xy"])
+    assert np.linalg.norm(reaction - expected) <= 1e-7 * np.linalg.norm(expected)
+    assert s["elastic_energy"] == pytest.approx(ref["elastic_energy"], rel=1e-7)
+    if case == "paper":  # everything sticks: the slip is round-off, below ε
+        eps = config.load(case)["contact"]["eps"]
+        assert s["slip_area_fraction"] == ref["slip_area_fraction"] == 0.0
+        assert s["max_slip"] < eps and ref["max_slip"] < eps
+        return
+    assert ref["slip_area_fraction"] > 0.0
+    for key in FIGURES:
+        assert s[key] == pytest.approx(ref[key], rel=1e-6), key
+
+
+def test_primal_dual_needs_fewer_iterations():
+    """paper-slip on the paper's 34×19 mesh: primal-dual Newton needs far fewer steps than
+    Newton with the bt line search, and than the substitution of eq. (25)."""
+    its = {}
+    for inner in ("primal-dual", "newton", "substitution"):
+        cfg = config.load("paper-slip").with_overrides({"solver.inner": inner})
+        its[inner] = sum(simulation.run(cfg, quiet=True).summary["newton_iterations"])
+    assert 3 * its["primal-dual"] < its["newton"]
+    assert 10 * its["primal-dual"] < its["substitution"]
+
+
+def _matrix(form, bcs):
+    A = fem_petsc.assemble_matrix(form, bcs=bcs)
+    A.assemble()
+    return A
+
+
+@pytest.mark.parametrize("amplitude", [1e-7, 1e-3])  # all stick (|ū| < ε), all slide
+def test_primal_dual_tangent_limits(amplitude):
+    """λ = μp ∂ρ_ε(ū) gives Newton's Jacobian; λ = 0 the substitution operator of eq. (25)."""
+    cfg = config.load("paper-slip").with_overrides(SMALL)
+    model = simulation.build_model(cfg)
+    rng = np.random.default_rng(MPI.COMM_WORLD.rank)
+    model.u.x.array[:] = amplitude * (1.0 + rng.random(model.u.x.array.size))
+    model.u.x.scatter_forward()
+    pd = model.primal_dual()
+    pd.update(first=True)  # λ = μ p ∂ρ_ε(ū): Newton
+    newton = _matrix(model.jacobian, model.bcs)
+    primal_dual = _matrix(pd.jacobian, model.bcs)
+    primal_dual.axpy(-1.0, newton)
+    assert primal_dual.norm() <= 1e-12 * newton.norm()
+    pd.lam.x.array[:] = 0.0  # λ = 0: the lagged operator
+    lagged = _matrix(model.substitution_jacobian(), model.bcs)
+    primal_dual = _matrix(pd.jacobian, model.bcs)
+    primal_dual.axpy(-1.0, lagged)
+    assert primal_dual.norm() <= 1e-12 * lagged.norm()
+    stick = model.params.mu.value * cfg["contact"]["eta"] / cfg["contact"]["eps"]
+    assert newton.norm() > (stick if amplitude < 1e-5 else 0.0) * 1e-6
+
+
+def test_inner_solver_classes():
+    cfg = config.load("paper-slip").with_overrides(SMALL)
+    model = simulation.build_model(cfg)
+    for inner, cls in (
+        ("auto", PrimalDualNewtonSolver),
+        ("primal-dual", PrimalDualNewtonSolver),
+        ("substitution", SubstitutionSolver),
+        ("newton", NewtonSolver),
+    ):
+        solver = simulation.inner_solver(
+            model, cfg.with_overrides({"solver.inner": inner}), options={}
+        )
+        assert type(solver) is cls
+        solver.destroy()
+
+
+def test_bad_inner_is_input_error():
+    with pytest.raises(config.InputError, match="solver.inner"):
+        config.load("paper").with_overrides({"solver.inner": "gauss-seidel"})
+
+
+@pytest.mark.serial_only
+def test_cli_inner_substitution(tmp_path):
+    proc = cli(
+        "run",
+        "paper-slip",
+        "--nx",
+        "12",
+        "--ny",
+        "6",
+        "--inner",
+        "substitution",
+        "--quiet",
+        "--out",
+        str(tmp_path),
+    )
+    assert proc.returncode == 0, proc.stderr
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["parameters"]["solver"]["inner"] == "substitution"
+    bad = cli("run", "paper", "--inner", "jacobi", "--out", str(tmp_path / "bad"))
+    assert bad.returncode == 2 and "Traceback" not in bad.stderr
+
+
+@pytest.mark.serial_only
+def test_bench_quick(tmp_path):
+    from benchmarks.run import QUICK_MESHES, RESULT_KEYS
+
+    proc = cli("bench", "--quick", "--out", str(tmp_path), timeout=900)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    data = json.loads((tmp_path / "results.json").read_text())
+    assert (tmp_path / "scaling.png").stat().st_size > 0
+    runs = {(r["run"], r["nx"], r["ny"], r["ranks"]): r for r in data["results"]}
+    for nx, ny in QUICK_MESHES:
+        for ranks in (1, 2):
+            for run in ("floor", "paper", "slip"):
+                r = runs[(run, nx, ny, ranks)]
+                assert set(RESULT_KEYS) <= set(r) and r["converged"]
+                assert len(r["peak_memory_mb"]) == ranks
+            serial, parallel = runs[("slip", nx, ny, 1)], runs[("slip", nx, ny, 2)]
+            assert parallel["summary"]["reaction_right"]["x"] == pytest.approx(
+                serial["summary"]["reaction_right"]["x"], rel=1e-7
+            )
+        assert runs[("floor", nx, ny, 1)]["factorisations"]["numeric"] == 1
+    sub = runs[("substitution", *QUICK_MESHES[0], 1)]
+    slip = runs[("slip", *QUICK_MESHES[0], 1)]
+    assert sub["summary"]["max_slip"] == pytest.approx(slip["summary"]["max_slip"], rel=1e-6)
+    for key in (
+        "slip_over_floor",
+        "paper_over_floor",
+        "substitution_over_newton",
+        "serial_over_2_ranks",
+        "growth_exponent",
+    ):
+        assert key in data["targets"]
