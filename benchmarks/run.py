@@ -99,6 +99,8 @@ def child(spec: dict[str, Any]) -> dict[str, Any]:
     from solver.solvers import outer_loop
 
     comm = MPI.COMM_WORLD
+    if spec.get("size"):
+        _guard_memory()
     PETSc.Log.begin()
     case, overrides = RUNS[spec["run"]]
     cfg = config.load(case).with_overrides(
@@ -171,6 +173,20 @@ def child(spec: dict[str, Any]) -> dict[str, Any]:
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0  # KiB on Linux
     record["peak_memory_mb"] = comm.allgather(round(peak, 1))
     return record
+
+
+def _guard_memory(need_gib: float = 17.0, cap_gib: float = 20.0) -> None:
+    """The size run on a shared machine: start only with need_gib available, and cap the
+    address space at cap_gib, so that MUMPS fails (an error record) before the OOM killer."""
+    import resource
+
+    with open("/proc/meminfo") as f:
+        info = {line.split(":")[0]: float(line.split()[1]) for line in f}
+    available = info.get("MemAvailable", 0.0) / 2**20
+    if available < need_gib:
+        raise MemoryError(f"only {available:.1f} GiB available, the size run needs {need_gib:g}")
+    cap = int(cap_gib * 2**30)
+    resource.setrlimit(resource.RLIMIT_AS, (cap, cap))
 
 
 # --- the parent: all runs, the JSON and the plot ----------------------------------------------

@@ -433,23 +433,47 @@ def cmd_run(args: argparse.Namespace, extra: list[str]) -> int:
     return EXIT_OK
 
 
+def _pytest(cmd: list[str], env: dict[str, str]) -> tuple[int, dict[str, int]]:
+    """Run pytest, echoing its output; return its exit code and the counts of its last line."""
+    counts: dict[str, int] = {}
+    with subprocess.Popen(
+        cmd, env=env, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True
+    ) as proc:
+        assert proc.stdout is not None
+        for line in proc.stdout:
+            sys.stdout.write(line)
+            sys.stdout.flush()
+            found = re.findall(r"(\d+) (passed|failed|errors?|skipped)", line)
+            if found and line.startswith("="):
+                counts = {kind.rstrip("s") if kind.startswith("error") else kind: int(n)
+                          for n, kind in found}
+    return proc.returncode, counts
+
+
 def cmd_test(args: argparse.Namespace) -> int:
-    """pytest serially, then the MPI-aware tests under ``mpirun -n 2``."""
+    """pytest serially, then the MPI-aware tests under ``mpirun -n 2``; the last line is the
+    total, ``warpweft: N passed, N failed``."""
     tests = ROOT / "tests"
     if not tests.is_dir():
         return _fail(f"no tests folder at {tests}", EXIT_INPUT)
-    env = {**os.environ, "PYTHONPATH": f"{ROOT}{os.pathsep}{os.environ.get('PYTHONPATH', '')}"}
-    base = [sys.executable, "-m", "pytest", "-p", "no:cacheprovider", str(tests)]
-    print("warpweft test: serial run", flush=True)
-    serial = subprocess.call([*base, *args.pytest_args], env=env, cwd=ROOT)
     mpirun = shutil.which("mpirun")
     if mpirun is None:
         return _fail("mpirun not found: the 2-rank run cannot start", EXIT_INPUT)
+    env = {**os.environ, "PYTHONPATH": f"{ROOT}{os.pathsep}{os.environ.get('PYTHONPATH', '')}"}
+    base = [sys.executable, "-m", "pytest", "-p", "no:cacheprovider", "--color=no", str(tests)]
+    print("warpweft test: serial run", flush=True)
+    serial, serial_counts = _pytest([*base, *args.pytest_args], env)
     print("warpweft test: 2-rank run (mpirun -n 2)", flush=True)
     cmd = ["timeout", "3600", mpirun, "-n", "2", *base, "-m", "not serial_only", "-x"]
-    parallel = subprocess.call([*cmd, *args.pytest_args], env=env, cwd=ROOT)
+    parallel, parallel_counts = _pytest([*cmd, *args.pytest_args], env)
     for name, code in (("serial", serial), ("2-rank", parallel)):
         print(f"warpweft test: {name} run {'passed' if code == 0 else f'FAILED ({code})'}")
+    total = {k: serial_counts.get(k, 0) + parallel_counts.get(k, 0)
+             for k in ("passed", "failed", "error", "skipped")}
+    failed = total["failed"] + total["error"]
+    if failed == 0 and (serial or parallel):
+        failed = 1  # a run that crashed or timed out before pytest could count
+    print(f"warpweft: {total['passed']} passed, {failed} failed, {total['skipped']} skipped")
     return 0 if serial == 0 and parallel == 0 else 1
 
 
