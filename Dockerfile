@@ -36,5 +36,9 @@ RUN warpweft --version | grep -qx "dolfinx ${DOLFINX_VERSION}" \
  && warpweft --version | grep -qx "petsc ${PETSC_VERSION}" \
  && warpweft --version | grep -qx "gmsh ${GMSH_VERSION}" \
  && warpweft --version | grep -qx "pyvista ${PYVISTA_VERSION}"
+# Compile the forms of the shipped cases into the image's JIT cache, so a first run pays none.
+RUN for case in paper paper-slip; do \
+      warpweft run "$case" --nx 2 --ny 2 --quiet --out "/tmp/warm/$case" || exit 1; \
+    done && rm -rf /tmp/warm
 WORKDIR /work
 CMD ["warpweft", "--help"]

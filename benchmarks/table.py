@@ -1,6 +1,6 @@
 """Markdown tables of benchmarks/results.json (for benchmarks/README.md).
 
-    python3 benchmarks/table.py [benchmarks/results.json]
+python3 benchmarks/table.py [benchmarks/results.json]
 """
 
 from __future__ import annotations
@@ -32,8 +32,10 @@ def tables(data: dict) -> str:
         )
     bad = [r for r in data["results"] if "error" in r or not r.get("converged", True)]
     for r in bad:
-        lines.append(f"| {r['run']} | {r['nx']}×{r['ny']} | | {r['ranks']} | "
-                     f"{r.get('error', 'not converged')} |")
+        lines.append(
+            f"| {r['run']} | {r['nx']}×{r['ny']} | | {r['ranks']} | "
+            f"{r.get('error', 'not converged')} |"
+        )
     for r in data.get("skipped", []):
         lines.append(f"| {r['run']} | {r['nx']}×{r['ny']} | | {r['ranks']} | skipped |")
     t = data.get("targets", {})
@@ -42,13 +44,18 @@ def tables(data: dict) -> str:
         vals = ", ".join(f"{m}: {v:.2f}" for m, v in t.get(key, {}).items())
         lines.append(f"| {key} | {vals} |")
     for run, vals in t.get("serial_over_2_ranks", {}).items():
-        lines.append(f"| serial/2 ranks, {run} | "
-                     + ", ".join(f"{m}: {v:.2f}" for m, v in vals.items()) + " |")
+        lines.append(
+            f"| serial/2 ranks, {run} | "
+            + ", ".join(f"{m}: {v:.2f}" for m, v in vals.items())
+            + " |"
+        )
     for run, v in t.get("growth_exponent", {}).items():
         lines.append(f"| growth exponent, {run} | {v:.2f} |")
     if "size" in t:
-        lines.append(f"| size: {t['size']['dofs']:,} unknowns | "
-                     f"{t['size']['peak_memory_gb']:.2f} GB peak, {t['size']['solve_s']:.1f} s |")
+        lines.append(
+            f"| size: {t['size']['dofs']:,} unknowns | "
+            f"{t['size']['peak_memory_gb']:.2f} GB peak, {t['size']['solve_s']:.1f} s |"
+        )
     return "\n".join(lines)
 
 

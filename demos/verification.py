@@ -219,8 +219,10 @@ for cell in ("quadrilateral", "triangle"):
     previous = None
     for n in (4, 8, 16, 32):
         h, e0, e1 = errors(cell, n)
-        rates = ("", "") if previous is None else (
-            f"{math.log2(previous[0] / e0):.2f}", f"{math.log2(previous[1] / e1):.2f}"
+        rates = (
+            ("", "")
+            if previous is None
+            else (f"{math.log2(previous[0] / e0):.2f}", f"{math.log2(previous[1] / e1):.2f}")
         )
         previous = (e0, e1)
         say(f"| {cell} | {n} | {e0:.3e} | {rates[0]} | {e1:.3e} | {rates[1]} |")
@@ -311,13 +313,17 @@ def pull_out_vi(cell: str, nx: int) -> tuple[TwoLayerModel, int, int, float]:
     m = simulation.build_model(cfg)
     v = ufl.split(ufl.TestFunction(m.V))
     lam = ufl.split(m.u)[2]
-    F = ufl.derivative(m.elastic - m.external, m.u, ufl.TestFunction(m.V)) + (
-        ufl.dot(lam, v[0] - v[1]) - ufl.dot(m.slip, v[2])
-    ) * m.dx_friction
+    F = (
+        ufl.derivative(m.elastic - m.external, m.u, ufl.TestFunction(m.V))
+        + (ufl.dot(lam, v[0] - v[1]) - ufl.dot(m.slip, v[2])) * m.dx_friction
+    )
     nw = solvers.NewtonSolver(
-        fem.form(F), fem.form(ufl.derivative(F, m.u)), m.u, m.bcs, atol_factor=1e-10,
-        options={"snes_type": "vinewtonssls", "snes_linesearch_type": "basic",
-                 "snes_max_it": 200},
+        fem.form(F),
+        fem.form(ufl.derivative(F, m.u)),
+        m.u,
+        m.bcs,
+        atol_factor=1e-10,
+        options={"snes_type": "vinewtonssls", "snes_linesearch_type": "basic", "snes_max_it": 200},
     )
     lower, upper = nw.x.duplicate(), nw.x.duplicate()
     lower.set(PETSc.NINFINITY)
@@ -353,8 +359,11 @@ for cell in ("quadrilateral", "triangle"):
         nw.destroy()
         vi, vi_its, vi_reason, vi_time = pull_out_vi(cell, nx)
         gap = max(
-            float(np.abs(al.layer_displacement(a, "u").x.array
-                         - vi.layer_displacement(a, "u").x.array).max())
+            float(
+                np.abs(
+                    al.layer_displacement(a, "u").x.array - vi.layer_displacement(a, "u").x.array
+                ).max()
+            )
             for a in (1, 2)
         )
         gap = comm.allreduce(gap, op=MPI.MAX)

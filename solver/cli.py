@@ -44,6 +44,8 @@ def _handle_signals(handler: Any) -> None:
     for sig in (signal.SIGINT, signal.SIGTERM):
         if signal.getsignal(sig) is not signal.SIG_IGN:
             signal.signal(sig, handler)
+
+
 ROOT = Path(__file__).resolve().parent.parent
 
 
@@ -445,8 +447,10 @@ def _pytest(cmd: list[str], env: dict[str, str]) -> tuple[int, dict[str, int]]:
             sys.stdout.flush()
             found = re.findall(r"(\d+) (passed|failed|errors?|skipped)", line)
             if found and line.startswith("="):
-                counts = {kind.rstrip("s") if kind.startswith("error") else kind: int(n)
-                          for n, kind in found}
+                counts = {
+                    kind.rstrip("s") if kind.startswith("error") else kind: int(n)
+                    for n, kind in found
+                }
     return proc.returncode, counts
 
 
@@ -468,8 +472,10 @@ def cmd_test(args: argparse.Namespace) -> int:
     parallel, parallel_counts = _pytest([*cmd, *args.pytest_args], env)
     for name, code in (("serial", serial), ("2-rank", parallel)):
         print(f"warpweft test: {name} run {'passed' if code == 0 else f'FAILED ({code})'}")
-    total = {k: serial_counts.get(k, 0) + parallel_counts.get(k, 0)
-             for k in ("passed", "failed", "error", "skipped")}
+    total = {
+        k: serial_counts.get(k, 0) + parallel_counts.get(k, 0)
+        for k in ("passed", "failed", "error", "skipped")
+    }
     failed = total["failed"] + total["error"]
     if failed == 0 and (serial or parallel):
         failed = 1  # a run that crashed or timed out before pytest could count

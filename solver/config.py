@@ -261,8 +261,10 @@ def _boundary_items(items: list, key: str, fields: dict[str, str]) -> list[dict[
                 f"{where}.boundary = {boundary!r}: must be one of {', '.join(BOUNDARIES)}"
             )
         layers = item["layers"]
-        if not isinstance(layers, list) or not layers or any(
-            isinstance(a, bool) or not isinstance(a, int) or a not in (1, 2) for a in layers
+        if (
+            not isinstance(layers, list)
+            or not layers
+            or any(isinstance(a, bool) or not isinstance(a, int) or a not in (1, 2) for a in layers)
         ):
             raise InputError(f"{where}.layers = {layers!r}: must be a non-empty list of 1 and 2")
         value = item["value"]

@@ -298,8 +298,7 @@ def _save(pl, path: Path) -> None:
 
 def _title(data: Gathered, case: str) -> str:
     return (
-        f"θ = {data.theta:g}°, η = {data.eta:g} MPa, μ = {data.mu:g}, ε = {data.eps:g} mm"
-        f"  ({case})"
+        f"θ = {data.theta:g}°, η = {data.eta:g} MPa, μ = {data.mu:g}, ε = {data.eps:g} mm  ({case})"
     )
 
 
@@ -310,7 +309,11 @@ def mesh_picture(data: Gathered, path: Path) -> None:
     """Figure 3: the undeformed mesh, with the clamped and the loaded edges."""
     pl = _plotter()
     pl.add_mesh(
-        _grid(data), color="#f4f1e8", show_edges=True, edge_color="black", line_width=1,
+        _grid(data),
+        color="#f4f1e8",
+        show_edges=True,
+        edge_color="black",
+        line_width=1,
         lighting=False,
     )
     pv = _pv()
@@ -321,8 +324,12 @@ def mesh_picture(data: Gathered, path: Path) -> None:
     kind = "quadrilaterals (Q1)" if data.cell_type == VTK_QUAD else "triangles (P1)"
     _text(pl, f"Undeformed mesh: {len(data.cells)} {kind}, {len(data.points)} nodes")
     lx, ly = data.points.max(axis=0)
-    _text(pl, "blue: clamped edge Γ₀ (x = 0)    red: loaded edge Γ₁ (x = L, u = (5, 0) mm)",
-          position="lower_left", size=12)
+    _text(
+        pl,
+        "blue: clamped edge Γ₀ (x = 0)    red: loaded edge Γ₁ (x = L, u = (5, 0) mm)",
+        position="lower_left",
+        size=12,
+    )
     _text(pl, f"L = {lx:g} mm, W = {ly:g} mm", position="upper_right", size=12)
     _plan_view(pl, data.points, bar=False)
     _save(pl, path)
@@ -606,10 +613,20 @@ def eta_study_plot(rows: Sequence[dict[str, Any]], path: Path, *, onsets=None) -
     for theta, colour in zip(sorted({r["theta"] for r in rows}), _colours(), strict=False):
         rs = sorted((r for r in rows if r["theta"] == theta), key=lambda r: r["eta"])
         eta = [r["eta"] for r in rs]
-        a.semilogx(eta, [100 * r["slip_area_fraction"] for r in rs], "o-", color=colour,
-                   label=f"θ = {theta:g}°")
-        b.loglog(eta, [max(r["friction_dissipation"], 1e-300) for r in rs], "o-", color=colour,
-                 label=f"θ = {theta:g}°")
+        a.semilogx(
+            eta,
+            [100 * r["slip_area_fraction"] for r in rs],
+            "o-",
+            color=colour,
+            label=f"θ = {theta:g}°",
+        )
+        b.loglog(
+            eta,
+            [max(r["friction_dissipation"], 1e-300) for r in rs],
+            "o-",
+            color=colour,
+            label=f"θ = {theta:g}°",
+        )
         if onsets and onsets.get(theta):
             for ax in (a, b):
                 ax.axvline(onsets[theta], color=colour, linestyle=":", linewidth=1.4)
@@ -634,8 +651,9 @@ def eps_study_plot(rows: Sequence[dict[str, Any]], path: Path) -> None:
         rs = sorted((r for r in rows if r["theta"] == theta), key=lambda r: r["eps"])
         eps = np.array([r["eps"] for r in rs])
         label = f"θ = {theta:g}°"
-        a.semilogx(eps, [100 * r["slip_area_fraction"] for r in rs], "o-", color=colour,
-                   label=label)
+        a.semilogx(
+            eps, [100 * r["slip_area_fraction"] for r in rs], "o-", color=colour, label=label
+        )
         b.loglog(eps, [r["friction_dissipation"] for r in rs], "o-", color=colour, label=label)
         rx = np.array([r["reaction_x"] for r in rs])
         change = np.abs(rx[1:] - rx[0]) / abs(rx[0])

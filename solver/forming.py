@@ -278,16 +278,7 @@ def build_model(
     check_supported(cfg)
     if plate is not None:
         return FormingModel(plate, cfg, path=path)
-    plate = cfg["plate"]
-    mesh = plate_mesh.build(
-        length=plate["length"],
-        width=plate["width"],
-        nx=plate["nx"],
-        ny=plate["ny"],
-        cell=plate["cell"],
-        mesh_file=plate["mesh_file"],
-        comm=comm,
-    )
+    mesh = plate_mesh.from_config(cfg["plate"], comm=comm)
     return FormingModel(mesh, cfg, path=path)
 
 
@@ -391,8 +382,8 @@ def solve(
     Each step: the new boundary values, the predictor u = u_n + (Δt/Δt_prev)(u_n − u_{n−1})
     (for proportional loading; u_n along a ``path``), then the pressure loop of §5.2 (Newton
     on the frozen-p problem, p ← p(u)).  A failed step is undone and retried with half the
-    increment; the increment grows back (doubling) up to 1/steps after each success.  Raises :class:`ConvergenceError` when it would fall below
-    ``forming.min_step``.
+    increment; the increment grows back (doubling) up to 1/steps after each success.  Raises
+    :class:`ConvergenceError` when it would fall below ``forming.min_step``.
     """
     cfg = model.cfg
     fcfg = cfg["forming"]
@@ -580,22 +571,26 @@ def plot_shear_maps(
     from matplotlib.collections import PolyCollection
 
     vmax = max(float(s["gamma"].max(initial=0.0)) for _, s in shots) or 1.0
-    fig, axes = plt.subplots(len(shots), 1, figsize=(6.5, 2.1 * len(shots) + 0.6),
-                             layout="constrained", squeeze=False)
+    fig, axes = plt.subplots(
+        len(shots), 1, figsize=(6.5, 2.1 * len(shots) + 0.6), layout="constrained", squeeze=False
+    )
     for ax, (record, shot) in zip(axes[:, 0], shots, strict=True):
-        pc = PolyCollection(shot["polygons"], array=shot["gamma"], cmap="viridis",
-                            edgecolors="face", linewidths=0.2)
+        pc = PolyCollection(
+            shot["polygons"], array=shot["gamma"], cmap="viridis", edgecolors="face", linewidths=0.2
+        )
         pc.set_clim(0.0, vmax)
         ax.add_collection(pc)
         locked = shot["gamma"] > locking
         if locked.any():
-            ax.add_collection(PolyCollection(shot["polygons"][locked], facecolors="none",
-                                             edgecolors="red", linewidths=0.6))
+            ax.add_collection(
+                PolyCollection(
+                    shot["polygons"][locked], facecolors="none", edgecolors="red", linewidths=0.6
+                )
+            )
         ax.autoscale_view()
         ax.set_aspect("equal")
         text = (
-            f"d = {record['displacement']:.1f} mm, "
-            f"max |γ| = {record['max_shear_angle_deg']:.1f}°"
+            f"d = {record['displacement']:.1f} mm, max |γ| = {record['max_shear_angle_deg']:.1f}°"
         )
         if "central_shear_angle_deg" in record:
             text += f", centre {record['central_shear_angle_deg']:.1f}°"

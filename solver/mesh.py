@@ -8,8 +8,8 @@ Boundary facets carry the physical groups of the geometry file: ``clamped`` (Î“â
 from __future__ import annotations
 
 import os
-from dataclasses import dataclass
 import sysconfig
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -115,6 +115,19 @@ def build(
         if comm.rank == 0:
             gmsh.finalize()
     return Plate(mesh=mesh, facet_tags=facet_tags, tags=tags)
+
+
+def from_config(plate: dict, *, comm: MPI.Comm = MPI.COMM_WORLD) -> Plate:
+    """The plate of a configuration's ``[plate]`` table."""
+    return build(
+        length=plate["length"],
+        width=plate["width"],
+        nx=plate["nx"],
+        ny=plate["ny"],
+        cell=plate["cell"],
+        mesh_file=plate["mesh_file"],
+        comm=comm,
+    )
 
 
 def _generate(gmsh, length: float, width: float, nx: int, ny: int, cell: str) -> dict[str, int]:

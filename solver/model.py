@@ -42,7 +42,9 @@ def strain(u: ufl.core.expr.Expr) -> ufl.core.expr.Expr:
 def elastic_energy_density(u, *, S, kappa, R, thickness) -> ufl.core.expr.Expr:
     """(e/2) σ : ε of one layer (eqs. 1, 14), evaluated in the fibre frame (σ:ε = σ':ε')."""
     eps_f = materials.fibre_strain(strain(u), R)
-    return 0.5 * thickness * ufl.dot(materials.stress_fibre(eps_f, S, kappa), materials.voigt(eps_f))
+    return (
+        0.5 * thickness * ufl.dot(materials.stress_fibre(eps_f, S, kappa), materials.voigt(eps_f))
+    )
 
 
 def contact_pressure(u1, u2, *, eta, R) -> ufl.core.expr.Expr:
@@ -87,9 +89,7 @@ def dual_friction_tangent(d, x, lam, *, mu_p, eps) -> ufl.core.expr.Expr:
 
 def disc_projection(x, radius) -> ufl.core.expr.Expr:
     """P_B(x): the projection onto the disc |x| ≤ radius (Alart–Curnier: λ = P_B(λ + r ū))."""
-    return ufl.conditional(
-        ufl.le(ufl.dot(x, x), radius**2), x, radius * x / safe_norm(x, radius)
-    )
+    return ufl.conditional(ufl.le(ufl.dot(x, x), radius**2), x, radius * x / safe_norm(x, radius))
 
 
 def shear_angle(u1, u2, *, R) -> ufl.core.expr.Expr:
@@ -181,7 +181,9 @@ class TwoLayerModel:
             thickness=c(cfg["material"]["thickness"]),
             kappa=tuple(c(layer.knockdown) for layer in layers),
             S=tuple(
-                fem.Constant(mesh, np.asarray(materials.compliance(layer), dtype=default_scalar_type))
+                fem.Constant(
+                    mesh, np.asarray(materials.compliance(layer), dtype=default_scalar_type)
+                )
                 for layer in layers
             ),
         )
@@ -446,7 +448,9 @@ class TwoLayerModel:
     def layer_displacement(self, layer: int, name: str) -> fem.Function:
         """u¹ or u² as a Function of the vector P1/Q1 space W."""
         out = fem.Function(self.W, name=name)
-        out.interpolate(fem.Expression((self.u1, self.u2)[layer - 1], self.W.element.interpolation_points()))
+        out.interpolate(
+            fem.Expression((self.u1, self.u2)[layer - 1], self.W.element.interpolation_points())
+        )
         return out
 
 

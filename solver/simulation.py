@@ -60,16 +60,7 @@ def build_model(
     go to :class:`TwoLayerModel`."""
     if plate is not None:
         return TwoLayerModel(plate, cfg, body_forces=body_forces, **kwargs)
-    plate = cfg["plate"]
-    mesh = plate_mesh.build(
-        length=plate["length"],
-        width=plate["width"],
-        nx=plate["nx"],
-        ny=plate["ny"],
-        cell=plate["cell"],
-        mesh_file=plate["mesh_file"],
-        comm=comm,
-    )
+    mesh = plate_mesh.from_config(cfg["plate"], comm=comm)
     return TwoLayerModel(mesh, cfg, body_forces=body_forces, **kwargs)
 
 

@@ -30,7 +30,7 @@ DEFAULT_PETSC: dict[str, Any] = {
 }
 
 _REASONS = {v: k for k, v in vars(PETSc.SNES.ConvergedReason).items() if isinstance(v, int)}
-# Newton stopped by its line search with |F| under the round-off bound of NewtonSolver.roundoff_floor
+# Newton stopped by its line search with |F| under NewtonSolver.roundoff_floor
 CONVERGED_ROUNDOFF = 100
 _REASONS[CONVERGED_ROUNDOFF] = "CONVERGED_ROUNDOFF"
 _prefixes = itertools.count()
@@ -138,7 +138,9 @@ class NewtonSolver:
         self.u.x.petsc_vec.copy(self.x)
         self._J(self.snes, self.x, self.A, self.A)
         eps = float(np.finfo(PETSc.RealType).eps)
-        return 10.0 * eps * self.A.norm(PETSc.NormType.INFINITY) * self.x.norm(PETSc.NormType.INFINITY)
+        return (
+            10.0 * eps * self.A.norm(PETSc.NormType.INFINITY) * self.x.norm(PETSc.NormType.INFINITY)
+        )
 
     def solve(self) -> tuple[int, int, float]:
         """Newton from the current u; returns (iterations, converged reason, final |F|)."""

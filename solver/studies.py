@@ -164,8 +164,9 @@ class _Fallback:
         if self.energy.atol is None:  # the same absolute tolerance as the first solver's
             self.energy.atol = self.plain.atol
             rtol, _, stol, max_it = self.energy.snes.getTolerances()
-            self.energy.snes.setTolerances(atol=self.plain.atol, rtol=rtol, stol=stol,
-                                           max_it=max_it)
+            self.energy.snes.setTolerances(
+                atol=self.plain.atol, rtol=rtol, stol=stol, max_it=max_it
+            )
         self.last = self.energy
         more, reason, fnorm = self.energy.solve()
         return its + more, reason, fnorm

@@ -23,7 +23,11 @@ OUTPUTS = {
             f"{prefix}_theta45_{case}.png"
             for case in ("paper", "slip")
             for prefix in (
-                "deformed", "pressure_surface", "pressure_contour", "slip", "shear_angle"
+                "deformed",
+                "pressure_surface",
+                "pressure_contour",
+                "slip",
+                "shear_angle",
             )
         ),
         "theta45_paper/fields.xdmf",

@@ -13,10 +13,10 @@ import math
 import numpy as np
 import pytest
 import ufl
+from conftest import cli, mpirun
 from dolfinx import fem
 from mpi4py import MPI
 
-from conftest import cli, mpirun
 from solver import config, outputs, simulation, solvers
 from solver.model import TwoLayerModel
 
@@ -93,20 +93,36 @@ def test_exact_rejects_gauss_quadrature() -> None:
 
 
 @pytest.mark.serial_only
-@pytest.mark.parametrize(("flag", "key", "value"), [("--friction", "friction", "exact"),
-                                                   ("--pressure", "pressure", "coupled")])
+@pytest.mark.parametrize(
+    ("flag", "key", "value"),
+    [("--friction", "friction", "exact"), ("--pressure", "pressure", "coupled")],
+)
 def test_cli_reports_coulomb(tmp_path, flag: str, key: str, value: str) -> None:
     out = tmp_path / value
     proc = cli(
-        "run", "paper-slip", "--theta", "30", flag, value, "--nx", "12", "--ny", "6",
-        "--quiet", "--out", str(out),
+        "run",
+        "paper-slip",
+        "--theta",
+        "30",
+        flag,
+        value,
+        "--nx",
+        "12",
+        "--ny",
+        "6",
+        "--quiet",
+        "--out",
+        str(out),
     )
     assert proc.returncode == 0, proc.stderr
     summary = json.loads((out / "summary.json").read_text())
     assert summary["converged"]
     assert summary["parameters"]["contact"][key] == value
     assert set(summary["coulomb"]) >= {
-        "max_traction_ratio", "stick_fraction", "slip_fraction", "slip_misalignment"
+        "max_traction_ratio",
+        "stick_fraction",
+        "slip_fraction",
+        "slip_misalignment",
     }
     eps_p = summary["parameters"]["solver"]["outer_tol"]
     assert summary["coulomb"]["max_traction_ratio"] <= 1.0 + eps_p
@@ -114,8 +130,21 @@ def test_cli_reports_coulomb(tmp_path, flag: str, key: str, value: str) -> None:
 
 @pytest.mark.serial_only
 def test_exact_on_two_ranks_matches_serial(tmp_path) -> None:
-    args = ("run", "paper-slip", "--theta", "30", "--friction", "exact", "--nx", "12", "--ny", "6",
-            "--eta", "0.187", "--quiet")
+    args = (
+        "run",
+        "paper-slip",
+        "--theta",
+        "30",
+        "--friction",
+        "exact",
+        "--nx",
+        "12",
+        "--ny",
+        "6",
+        "--eta",
+        "0.187",
+        "--quiet",
+    )
     runs = {}
     for n in (1, 2):
         out = tmp_path / f"np{n}"
@@ -124,7 +153,9 @@ def test_exact_on_two_ranks_matches_serial(tmp_path) -> None:
         runs[n] = json.loads((out / "summary.json").read_text())
     assert runs[2]["ranks"] == 2
     serial, parallel = runs[1], runs[2]
-    assert parallel["reaction_right"]["x"] == pytest.approx(serial["reaction_right"]["x"], rel=1e-10)
+    assert parallel["reaction_right"]["x"] == pytest.approx(
+        serial["reaction_right"]["x"], rel=1e-10
+    )
     for key in ("stick_fraction", "slip_fraction", "max_traction_ratio"):
         assert parallel["coulomb"][key] == pytest.approx(serial["coulomb"][key], abs=1e-10), key
 

@@ -40,8 +40,13 @@ def gallery():
     comm = MPI.COMM_WORLD
     out = shared_tmpdir(comm) / "gallery"
     record = figures.gallery(
-        out, comm=comm, overrides=SMALL, thetas=(45.0,), etas=(0.3, 1.0, 1870.0),
-        epss=(1e-3, 1e-5), quiet=True,
+        out,
+        comm=comm,
+        overrides=SMALL,
+        thetas=(45.0,),
+        etas=(0.3, 1.0, 1870.0),
+        epss=(1e-3, 1e-5),
+        quiet=True,
     )
     return out, record
 
@@ -84,8 +89,10 @@ def test_gathered_fields_are_the_summary_fields(sim):
         assert np.allclose(u[data.loaded], [5.0, 0.0])
     # cells are counter-clockwise (VTK order): positive signed areas
     x = data.points[data.cells]
-    area = 0.5 * np.sum(x[:, :, 0] * np.roll(x[:, :, 1], -1, axis=1)
-                        - np.roll(x[:, :, 0], -1, axis=1) * x[:, :, 1], axis=1)
+    area = 0.5 * np.sum(
+        x[:, :, 0] * np.roll(x[:, :, 1], -1, axis=1) - np.roll(x[:, :, 0], -1, axis=1) * x[:, :, 1],
+        axis=1,
+    )
     assert np.all(area > 0) and np.isclose(area.sum(), s["area"])
     # both stick and slip are present, so the pictures show a stick/slip boundary
     assert 0.0 < data.sliding.mean() < 1.0
@@ -233,8 +240,22 @@ NAMES = {
 def test_fields_and_series_reopen_with_named_fields(tmp_path, ranks):
     import meshio
 
-    args = ("run", "paper-slip", "--nx", "12", "--ny", "6", "--theta", "45", "--eta", "1",
-            "--series", "--quiet", "--out", str(tmp_path))
+    args = (
+        "run",
+        "paper-slip",
+        "--nx",
+        "12",
+        "--ny",
+        "6",
+        "--theta",
+        "45",
+        "--eta",
+        "1",
+        "--series",
+        "--quiet",
+        "--out",
+        str(tmp_path),
+    )
     done = cli(*args) if ranks == 1 else mpirun(ranks, *args)
     assert done.returncode == 0, done.stderr
     points, cells = meshio.xdmf.TimeSeriesReader(tmp_path / outputs.FIELDS_FILE).read_points_cells()
@@ -274,8 +295,13 @@ def test_private_xvfb_is_stopped_at_exit():
         "from solver import figures; d = figures.display(); print(figures._xvfb.pid, d)"
     )
     env = {k: v for k, v in os.environ.items() if k != "DISPLAY"}
-    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                          env={**env, "PYTHONPATH": str(ROOT)}, timeout=60)
+    done = subprocess.run(
+        [sys.executable, "-c", code],
+        capture_output=True,
+        text=True,
+        env={**env, "PYTHONPATH": str(ROOT)},
+        timeout=60,
+    )
     assert done.returncode == 0, done.stderr
     pid, display = done.stdout.split()
     assert display.startswith(":")

@@ -13,6 +13,7 @@ import re
 import numpy as np
 import pytest
 import ufl
+from conftest import cli
 from dolfinx import fem
 from mpi4py import MPI
 
@@ -20,14 +21,17 @@ from solver import config, forming, simulation
 from solver import mesh as plate_mesh
 from solver.model import elastic_energy_density
 
-from conftest import cli
-
 
 def _plate(cfg, comm):
     p = cfg["plate"]
     return plate_mesh.build(
-        length=p["length"], width=p["width"], nx=p["nx"], ny=p["ny"], cell=p["cell"],
-        mesh_file="", comm=comm,
+        length=p["length"],
+        width=p["width"],
+        nx=p["nx"],
+        ny=p["ny"],
+        cell=p["cell"],
+        mesh_file="",
+        comm=comm,
     )
 
 
@@ -59,10 +63,12 @@ def test_small_load_equals_linear_model(comm, theta):
     differences = []
     for d in (8.0, 4.0):
         cfg = cfg0.with_overrides(
-            {"loading.dirichlet": [
-                {"boundary": "clamped", "layers": [1, 2], "value": [0.0, 0.0]},
-                {"boundary": "loaded", "layers": [1, 2], "value": [d, 0.0]},
-            ]}
+            {
+                "loading.dirichlet": [
+                    {"boundary": "clamped", "layers": [1, 2], "value": [0.0, 0.0]},
+                    {"boundary": "loaded", "layers": [1, 2], "value": [d, 0.0]},
+                ]
+            }
         )
         linear = simulation.run(cfg, comm=comm, plate=plate, quiet=True).model
         finite = forming.build_model(cfg.with_overrides({"forming.steps": 1}), plate=plate)
@@ -79,8 +85,13 @@ def test_rigid_rotation_is_stress_and_slip_free(comm):
     """A rigid rotation by 40° imposed on both ends: zero strain energy, zero slip, zero force,
     and the rotation everywhere; the linear strain of the same motion is far from zero."""
     cfg = config.load("paper").with_overrides(
-        {"plate.nx": 12, "plate.ny": 6, "material.theta": 30.0, "forming.steps": 4,
-         "solver.outer_tol": 1e-10}
+        {
+            "plate.nx": 12,
+            "plate.ny": 6,
+            "material.theta": 30.0,
+            "forming.steps": 4,
+            "solver.outer_tol": 1e-10,
+        }
     )
     L, W = cfg["plate"]["length"], cfg["plate"]["width"]
     omega = math.radians(40.0)
@@ -102,8 +113,10 @@ def test_rigid_rotation_is_stress_and_slip_free(comm):
     # the linear (small-strain) energy of the same displacement: the scale of "not zero"
     prm = model.params
     linear = sum(
-        elastic_energy_density(ui, S=prm.S[a], kappa=prm.kappa[a], R=model.R,
-                               thickness=prm.thickness) * model.dx
+        elastic_energy_density(
+            ui, S=prm.S[a], kappa=prm.kappa[a], R=model.R, thickness=prm.thickness
+        )
+        * model.dx
         for a, ui in enumerate((model.u1, model.u2))
     )
     linear_energy = comm.allreduce(fem.assemble_scalar(fem.form(linear)), op=MPI.SUM)
@@ -129,8 +142,9 @@ def test_holding_the_load_changes_nothing(comm):
 
     model = forming.build_model(cfg, comm=comm, path=pull_then_hold)
     states = []
-    result = forming.solve(model, log=lambda m: None,
-                           on_step=lambda r: states.append(_owned(model).copy()))
+    result = forming.solve(
+        model, log=lambda m: None, on_step=lambda r: states.append(_owned(model).copy())
+    )
     t = [s["load_factor"] for s in result.steps]
     end = next(i for i, ti in enumerate(t) if ti >= 0.5 - 1e-12)  # the pull is complete
     assert len(t) - end - 1 >= 3
@@ -175,13 +189,17 @@ def test_central_shear_angle_matches_kinematics(comm, length, nx):
     """
     D = length - 100.0
     d = 0.12 * D  # γ_kinematic = 14.7°
-    cfg = _bias(**{
-        "plate.length": length, "plate.nx": nx, "forming.steps": 3,
-        "loading.dirichlet": [
-            {"boundary": "clamped", "layers": [1, 2], "value": [0.0, 0.0]},
-            {"boundary": "loaded", "layers": [1, 2], "value": [d, 0.0]},
-        ],
-    })
+    cfg = _bias(
+        **{
+            "plate.length": length,
+            "plate.nx": nx,
+            "forming.steps": 3,
+            "loading.dirichlet": [
+                {"boundary": "clamped", "layers": [1, 2], "value": [0.0, 0.0]},
+                {"boundary": "loaded", "layers": [1, 2], "value": [d, 0.0]},
+            ],
+        }
+    )
     model = forming.build_model(cfg, comm=comm)
     result = forming.solve(model, log=lambda m: None)
     for s in result.steps:

@@ -145,8 +145,10 @@ def _section(name: str, schema: dict):
         else:
             leaves[key] = _leaf_values()
     junk = st.dictionaries(
-        st.one_of(st.sampled_from([k + "x" for k in keys] + [k.upper() for k in keys]),
-                  st.text(max_size=8)),
+        st.one_of(
+            st.sampled_from([k + "x" for k in keys] + [k.upper() for k in keys]),
+            st.text(max_size=8),
+        ),
         _leaf_values(),
         max_size=2,
     )
@@ -216,8 +218,13 @@ def test_structured_documents(doc: dict) -> None:
 
 
 @fast(1000)
-@given(st.lists(st.tuples(st.integers(0, len(BASE)), st.integers(0, 6), st.text(max_size=6)),
-                min_size=1, max_size=4))
+@given(
+    st.lists(
+        st.tuples(st.integers(0, len(BASE)), st.integers(0, 6), st.text(max_size=6)),
+        min_size=1,
+        max_size=4,
+    )
+)
 def test_edited_case(edits: list[tuple[int, int, str]]) -> None:
     """paper-slip.toml with random characters deleted and inserted."""
     text = BASE
