@@ -265,10 +265,10 @@ for friction in ("exact", "regularised"):
         for nx in (45, 90, 180):
             cfg = pull_out_case(cell, friction).with_overrides({"plate.nx": nx})
             m = simulation.build_model(cfg)
-            energy = None if friction == "exact" else fem.form(m.energy)
-            nw = solvers.NewtonSolver(
-                m.residual, m.jacobian, m.u, m.bcs, atol_factor=1e-10, objective=energy
-            )
+            # the production inner solver: semismooth Newton for exact friction, primal–dual
+            # Newton for the regularised one (plain Newton is slow and fragile at the kink of ρ_ε)
+            tight = cfg.with_overrides({"solver.atol_factor": 1e-10})
+            nw = simulation.inner_solver(m, tight, options={})
             m.lift_boundary_values()
             its, reason, _ = nw.solve()
             nw.destroy()
@@ -307,10 +307,11 @@ for friction in ("exact", "regularised"):
 from petsc4py import PETSc  # noqa: E402
 
 
-def pull_out_vi(cell: str, nx: int) -> tuple[TwoLayerModel, int, int, float]:
-    """The pull-out problem with square Tresca friction by SNES vinewtonssls."""
+def pull_out_vi(cell: str, nx: int, plate) -> tuple[TwoLayerModel, int, int, float]:
+    """The pull-out problem with square Tresca friction by SNES vinewtonssls, on ``plate`` (the
+    Alart–Curnier run's, so that the two solutions compare dof by dof on any number of ranks)."""
     cfg = pull_out_case(cell, "exact").with_overrides({"plate.nx": nx})
-    m = simulation.build_model(cfg)
+    m = simulation.build_model(cfg, plate=plate)
     v = ufl.split(ufl.TestFunction(m.V))
     lam = ufl.split(m.u)[2]
     F = (
@@ -357,7 +358,7 @@ for cell in ("quadrilateral", "triangle"):
         al_its, al_reason, _ = nw.solve()
         al_time = time.perf_counter() - t0
         nw.destroy()
-        vi, vi_its, vi_reason, vi_time = pull_out_vi(cell, nx)
+        vi, vi_its, vi_reason, vi_time = pull_out_vi(cell, nx, al.plate)
         gap = max(
             float(
                 np.abs(

@@ -2,10 +2,7 @@
 
 from __future__ import annotations
 
-import dolfinx
 from dolfinx.io import gmshio
-
-DOLFINX_VERSION = tuple(int(x) for x in dolfinx.__version__.split(".")[:2])
 
 
 def model_to_mesh(model, comm, rank: int, *, gdim: int = 2):

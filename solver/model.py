@@ -21,7 +21,6 @@ import ufl
 from dolfinx import default_scalar_type, fem, la
 from dolfinx import mesh as dmesh
 from mpi4py import MPI
-from petsc4py import PETSc
 
 from . import materials
 from .config import Config, layer_of
@@ -452,7 +451,3 @@ class TwoLayerModel:
             fem.Expression((self.u1, self.u2)[layer - 1], self.W.element.interpolation_points())
         )
         return out
-
-
-def petsc_scalar(x: float) -> PETSc.ScalarType:
-    return PETSc.ScalarType(x)

@@ -127,3 +127,43 @@ def test_demo_through_the_launcher(base):
     done = cli("demo", "eps_study", "--out", str(out), env={"CI": "1"})
     assert done.returncode == 0, done.stderr[-2000:]
     assert (out / "eps_study.png").is_file()
+
+
+def _tables(stdout: str, header: str) -> list[str]:
+    """The rows of the markdown table whose header starts with ``header``."""
+    lines = stdout.splitlines() + [""]
+    start = next(i for i, line in enumerate(lines) if line.startswith(header))
+    rows = []
+    for i in range(start + 2, len(lines) - 1):
+        if not lines[i].startswith("|") or lines[i + 1].startswith("| ---"):
+            break  # the end of the table, or the header of the next one
+        rows.append(lines[i])
+    return rows
+
+
+@pytest.mark.parametrize("name", ["verification", "bias_extension"])
+def test_the_other_demos_run_serially_and_on_two_ranks(name, base):
+    """verification and bias_extension run with CI=1 on 1 and 2 ranks, with the same numbers."""
+    outputs = []
+    for ranks in (1, 2):
+        cmd = [sys.executable, str(ROOT / "demos" / f"{name}.py")]
+        if name == "bias_extension":
+            cmd += ["--out", str(Path(base) / f"{name}-{ranks}")]
+        if ranks > 1:
+            cmd = ["mpirun", "-n", str(ranks), *cmd]
+        env = {**os.environ, "CI": "1", "PYTHONPATH": str(ROOT)}
+        done = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=900, cwd=ROOT)
+        assert done.returncode == 0, done.stderr[-3000:]
+        outputs.append(done.stdout)
+    if name == "verification":
+        for header in ("| ε (mm)", "| cell | n |"):  # the ε → 0 table and the MMS rates
+            serial, parallel = (_tables(out, header) for out in outputs)
+            assert len(serial) >= 4
+            assert serial == parallel
+    else:
+        summaries = [
+            json.loads((Path(base) / f"{name}-{r}" / "ratio2" / "summary.json").read_text())
+            for r in (1, 2)
+        ]
+        for key in ("central_shear_angle_deg", "kinematic_shear_angle_deg"):
+            assert summaries[0][key] == pytest.approx(summaries[1][key], rel=1e-8)
