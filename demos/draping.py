@@ -35,15 +35,14 @@ import ufl
 from dolfinx import fem
 from mpi4py import MPI
 
-from solver import config, draping, fishnet, forming
-from solver import mesh as plate_mesh
+from solver import config, draping, fishnet, forming, meshing
 
 comm = MPI.COMM_WORLD
 cfg = config.load("hemisphere").with_overrides(
     {"plate.nx": 11, "plate.ny": 11, "forming.steps": 4, "draping.stroke": 8.0}
 )
 p = cfg["plate"]
-plate = plate_mesh.build(
+plate = meshing.build(
     length=p["length"],
     width=p["width"],
     nx=p["nx"],

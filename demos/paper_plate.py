@@ -37,8 +37,7 @@ import ufl
 from dolfinx import default_scalar_type, fem
 from mpi4py import MPI
 
-from solver import config, figures, materials, outputs, simulation, solvers
-from solver import mesh as plate_mesh
+from solver import config, figures, materials, meshing, nonlinear, outputs, simulation
 from solver.model import contact_pressure, rho_eps, strain
 
 comm = MPI.COMM_WORLD
@@ -98,7 +97,7 @@ say(f"kappa = {kappa[0]:.6f} (weft), {kappa[1]:.6f} (warp)")
 # boundary facets carry the names of the geometry file: `clamped` ($\Gamma_0$, $x_1 = 0$) and
 # `loaded` ($\Gamma_1$, $x_1 = L$).
 
-plate = plate_mesh.from_config(cfg["plate"], comm=comm)
+plate = meshing.from_config(cfg["plate"], comm=comm)
 msh = plate.mesh
 n_cells = msh.topology.index_map(2).size_global
 say(f"{n_cells} {msh.topology.cell_name()} cells, {msh.geometry.index_map().size_global} nodes")
@@ -185,7 +184,7 @@ say("Dirichlet data:", cfg["loading"]["dirichlet"])
 
 # ## Newton's method and the pressure update
 #
-# `solvers.NewtonSolver` is PETSc's SNES (`newtonls`, the `bt` line search, MUMPS) on
+# `nonlinear.NewtonSolver` is PETSc's SNES (`newtonls`, the `bt` line search, MUMPS) on
 # $F(\mathbf u) = 0$, with an absolute tolerance $10^{-9}|F(\mathbf u_0)|$ scaled by the
 # load.  Between solves the pressure of eq. (13),
 #
@@ -195,7 +194,7 @@ say("Dirichlet data:", cfg["loading"]["dirichlet"])
 # $L^2$ is below $\varepsilon_p = 10^{-5}$ (§5.2).
 
 # +
-newton = solvers.NewtonSolver(fem.form(F), fem.form(J), u, bcs, options={"snes_max_it": 100})
+newton = nonlinear.NewtonSolver(fem.form(F), fem.form(J), u, bcs, options={"snes_max_it": 100})
 pressure = fem.Expression(
     contact_pressure(u1, u2, eta=c(eta), R=R), P.element.interpolation_points()
 )
@@ -213,7 +212,7 @@ for bc in bcs:  # start Newton from u = 0 with the boundary values in place
 u.x.scatter_forward()
 for k in range(1, cfg["solver"]["max_outer"] + 1):
     its, reason, fnorm = newton.solve()
-    assert reason > 0, f"Newton failed: {solvers.reason_name(reason)}"
+    assert reason > 0, f"Newton failed: {nonlinear.reason_name(reason)}"
     p_new.interpolate(pressure)
     dp = math.sqrt(assemble(change) / assemble(size))
     p.x.array[:] = p_new.x.array

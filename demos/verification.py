@@ -26,7 +26,7 @@ import ufl
 from dolfinx import fem
 from mpi4py import MPI
 
-from solver import config, outputs, simulation, solvers
+from solver import config, nonlinear, outputs, simulation
 from solver.model import TwoLayerModel
 from solver.reference import (
     PULL_OUT_DISPLACEMENT,
@@ -121,7 +121,7 @@ t0 = time.perf_counter()
 exact = simulation.run(base.with_overrides({"contact.friction": "exact"}), plate=plate, quiet=True)
 t_exact = time.perf_counter() - t0
 reg = TwoLayerModel(plate, base.with_overrides({"contact.friction_quadrature": "vertex"}))
-newton = solvers.NewtonSolver(
+newton = nonlinear.NewtonSolver(
     reg.residual, reg.jacobian, reg.u, reg.bcs, atol_factor=1e-12, options={"snes_max_it": 1000}
 )
 dist, size = both_layers_distance(reg, exact.model)
@@ -137,7 +137,7 @@ for k in range(2, 9):
     for i in (0, 1):  # start from the exact solution: the problem with p frozen is convex
         reg.u.sub(i).interpolate(exact.model.u.sub(i))
     reg.p.interpolate(exact.model.p)
-    r = solvers.outer_loop(reg, newton, tol=1e-12, max_outer=30, log=lambda _: None)
+    r = nonlinear.outer_loop(reg, newton, tol=1e-12, max_outer=30, log=lambda _: None)
     sr = outputs.summarise(reg)
     err = l2(dist) / size_u
     rate = "" if previous is None else f"{math.log10(previous / err):.2f}"
@@ -273,7 +273,7 @@ for friction in ("exact", "regularised"):
             m.lift_boundary_values()
             its, reason, _ = nw.solve()
             nw.destroy()
-            assert reason > 0, solvers.reason_name(reason)
+            assert reason > 0, nonlinear.reason_name(reason)
             k1, k2 = (cfg["material"]["thickness"] * ly.knockdown * ly.E1 for ly in m.layers)
             tau = cfg["contact"]["mu"] * cfg["contact"]["eta"]
             ell, u1, u2 = shear_lag(k1=k1, k2=k2, tau=tau, length=L, pull=U)
@@ -319,7 +319,7 @@ def pull_out_vi(cell: str, nx: int, plate) -> tuple[TwoLayerModel, int, int, flo
         ufl.derivative(m.elastic - m.external, m.u, ufl.TestFunction(m.V))
         + (ufl.dot(lam, v[0] - v[1]) - ufl.dot(m.slip, v[2])) * m.dx_friction
     )
-    nw = solvers.NewtonSolver(
+    nw = nonlinear.NewtonSolver(
         fem.form(F),
         fem.form(ufl.derivative(F, m.u)),
         m.u,
@@ -353,7 +353,7 @@ for cell in ("quadrilateral", "triangle"):
     for nx in (45, 90, 180):
         cfg = pull_out_case(cell, "exact").with_overrides({"plate.nx": nx})
         al = simulation.build_model(cfg)
-        nw = solvers.NewtonSolver(al.residual, al.jacobian, al.u, al.bcs, atol_factor=1e-10)
+        nw = nonlinear.NewtonSolver(al.residual, al.jacobian, al.u, al.bcs, atol_factor=1e-10)
         al.lift_boundary_values()
         t0 = time.perf_counter()
         al_its, al_reason, _ = nw.solve()
@@ -369,7 +369,7 @@ for cell in ("quadrilateral", "triangle"):
             for a in (1, 2)
         )
         gap = comm.allreduce(gap, op=MPI.MAX)
-        vi_text = f"{vi_its}" if vi_reason > 0 else f"failed ({solvers.reason_name(vi_reason)})"
+        vi_text = f"{vi_its}" if vi_reason > 0 else f"failed ({nonlinear.reason_name(vi_reason)})"
         say(f"| {cell} | {nx} | {al_its} | {al_time:.3f} | {vi_text} | {vi_time:.3f} | {gap:.1e} |")
 # -
 

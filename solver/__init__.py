@@ -4,8 +4,8 @@ Koko's two-layer model: orthotropic plane-stress weft and warp layers on one pla
 Coulomb friction under the explicit contact pressure p(u) of eq. (13).
 
 The modules, one concept each, in the order of the stack:
-:mod:`solver.materials` (κ, the rotated stiffness), :mod:`solver.mesh` (the plate),
-:mod:`solver.model` (energy, pressure, friction), :mod:`solver.solvers` (SNES Newton,
+:mod:`solver.materials` (κ, the rotated stiffness), :mod:`solver.meshing` (the plate),
+:mod:`solver.model` (energy, pressure, friction), :mod:`solver.nonlinear` (SNES Newton,
 primal–dual Newton, substitution, the pressure loop), :mod:`solver.linear` (the direct and
 the iterative linear solvers), :mod:`solver.simulation` (a case end to end),
 :mod:`solver.studies` (η and ε sweeps), :mod:`solver.convergence` (mesh refinement studies,

@@ -34,10 +34,9 @@ from dolfinx import default_scalar_type, fem, la
 from dolfinx import mesh as dmesh
 from mpi4py import MPI
 
-from . import convergence, outputs, simulation
-from . import mesh as plate_mesh
+from . import convergence, meshing, outputs, simulation
 from .config import Config, InputError
-from .mesh import Plate
+from .meshing import Plate
 from .model import TwoLayerModel
 
 DEFAULT_TOL = 0.05  # relative estimate at which the refinement stops
@@ -217,7 +216,7 @@ def run(
         if comm.rank == 0 and not quiet:
             print(message, flush=True)
 
-    plate = plate_mesh.from_config(cfg["plate"], comm=comm)
+    plate = meshing.from_config(cfg["plate"], comm=comm)
     levels: list[dict[str, Any]] = []
     initial = None
     converged, stop = False, ""

@@ -12,7 +12,7 @@
 Overrides are named like the command line's flags (``theta``, ``eta``, ``nx``, ``steps``, ...)
 or as dotted keys of the TOML case (``**{"contact.mu": 0.5}``).  Bad input raises
 :class:`solver.config.InputError` with the command line's message; a solve that fails raises
-:class:`solver.solvers.ConvergenceError`.  Nothing here changes the caller's global state
+:class:`solver.nonlinear.ConvergenceError`.  Nothing here changes the caller's global state
 (``pyvista.OFF_SCREEN``, ``$DISPLAY``, PETSc's options database).
 """
 

@@ -519,9 +519,8 @@ def cmd_run(args: argparse.Namespace, extra: list[str]) -> int:
     from mpi4py import MPI
     from petsc4py import PETSc
 
-    from . import config, outputs, plan, simulation
-    from . import mesh as plate_mesh
-    from .solvers import ConvergenceError
+    from . import config, meshing, outputs, plan, simulation
+    from .nonlinear import ConvergenceError
 
     comm = MPI.COMM_WORLD
     opts = petsc_options(extra)
@@ -536,7 +535,7 @@ def cmd_run(args: argparse.Namespace, extra: list[str]) -> int:
             cfg = adaptivity.prepare(cfg, tol=args.adapt_tol, max_dofs=args.adapt_max_dofs)
         out_dir = Path(args.out or plan.default_out("run", cfg.name, cfg["output"]["dir"]))
         if not cfg["plate"]["mesh_file"]:  # refuse a mesh too big for memory before any output
-            plate_mesh.check_size(cfg["plate"]["nx"], cfg["plate"]["ny"])
+            meshing.check_size(cfg["plate"]["nx"], cfg["plate"]["ny"])
         out = outputs.OutputDir(out_dir, comm)
     except config.InputError as err:
         return _fail(str(err), EXIT_INPUT) if comm.rank == 0 else EXIT_INPUT
@@ -650,7 +649,7 @@ def cmd_converge(args: argparse.Namespace, extra: list[str]) -> int:
     from mpi4py import MPI
 
     from . import config, convergence, figures, outputs, plan
-    from .solvers import ConvergenceError
+    from .nonlinear import ConvergenceError
 
     comm = MPI.COMM_WORLD
     opts = petsc_options(extra)
@@ -752,7 +751,7 @@ def cmd_figures(args: argparse.Namespace) -> int:
     from mpi4py import MPI
 
     from . import config, figures
-    from .solvers import ConvergenceError
+    from .nonlinear import ConvergenceError
 
     comm = MPI.COMM_WORLD
     overrides = {f"plate.{k}": getattr(args, k) for k in ("nx", "ny") if getattr(args, k)}
@@ -837,6 +836,8 @@ def cmd_docs(args: argparse.Namespace) -> int:
             raise PermissionError("not writable")
     except OSError as err:
         return _fail(f"--out {args.out or out}: cannot be written ({err})", EXIT_INPUT)
+    # autosummary's stubs are regenerated each time: a stale one names a module that is gone
+    shutil.rmtree(source / "_generated", ignore_errors=True)
     env = {**os.environ, "PYTHONPATH": f"{ROOT}{os.pathsep}{os.environ.get('PYTHONPATH', '')}"}
     cmd = [sys.executable, "-m", "sphinx", "-E", "-W", "--keep-going", "-q", "-b", "html"]
     code = subprocess.call([*cmd, str(source), str(out)], cwd=ROOT, env=env)

@@ -29,8 +29,7 @@ import numpy as np
 from dolfinx import geometry
 from mpi4py import MPI
 
-from . import mesh as plate_mesh
-from . import outputs, simulation
+from . import meshing, outputs, simulation
 from .config import Config, InputError
 
 CONVERGENCE_FILE = "convergence.json"
@@ -250,7 +249,7 @@ def check(cfg: Config, *, levels: int) -> None:
     if levels < 3:
         raise InputError(f"--levels {levels}: an observed order needs at least 3 meshes")
     scale = 2 ** (levels - 1)
-    plate_mesh.check_size(plate["nx"] * scale, plate["ny"] * scale)
+    meshing.check_size(plate["nx"] * scale, plate["ny"] * scale)
 
 
 def study(
@@ -263,7 +262,7 @@ def study(
 ) -> dict[str, Any]:
     """Solve ``cfg`` on ``levels`` meshes halving h and return the convergence record.  A level
     that fails raises ConvergenceError with ``partial``, the record of the levels before it."""
-    from .solvers import ConvergenceError
+    from .nonlinear import ConvergenceError
 
     check(cfg, levels=levels)
     nx, ny = cfg["plate"]["nx"], cfg["plate"]["ny"]

@@ -52,10 +52,9 @@ import ufl
 from dolfinx import default_scalar_type, fem, io
 from mpi4py import MPI
 
-from . import fishnet, forming, materials, outputs
-from . import mesh as plate_mesh
+from . import fishnet, forming, materials, meshing, outputs
 from .config import Config, InputError, layer_of
-from .mesh import Plate
+from .meshing import Plate
 from .model import (
     QUADRATURE,
     Parameters,
@@ -64,7 +63,7 @@ from .model import (
     rho_eps_gradient,
     shear_angle,
 )
-from .solvers import ConvergenceError
+from .nonlinear import ConvergenceError
 
 WRINKLE_STRAIN = -1e-4  # a fibre Green strain below this counts as compression
 SERIES_FILE = "draping.xdmf"
@@ -130,7 +129,7 @@ def hinge_bending(u, *, D, h, facet_normal) -> ufl.core.expr.Expr:
 class DrapingModel:
     """Spaces, unknowns, tools and forms of the blank formed in space (see the module doc).
 
-    It has what :func:`solver.forming.solve` and :func:`solver.solvers.outer_loop` need:
+    It has what :func:`solver.forming.solve` and :func:`solver.nonlinear.outer_loop` need:
     ``u``, ``u_old``, ``u_older``, ``p``, ``bcs``, ``residual``, ``jacobian``, ``set_load``,
     ``lift_boundary_values``, ``update_pressure`` and ``accept_step``.
     """
@@ -702,7 +701,7 @@ def build_model(cfg: Config, *, comm: MPI.Comm = MPI.COMM_WORLD, plate: Plate | 
     forming.check_supported(cfg)
     if plate is None:
         p = cfg["plate"]
-        plate = plate_mesh.build(
+        plate = meshing.build(
             length=p["length"],
             width=p["width"],
             nx=p["nx"],

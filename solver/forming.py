@@ -55,10 +55,9 @@ import ufl
 from dolfinx import default_scalar_type, fem, io
 from mpi4py import MPI
 
-from . import materials, outputs
-from . import mesh as plate_mesh
+from . import materials, meshing, outputs
 from .config import Config, InputError
-from .mesh import Plate
+from .meshing import Plate
 from .model import (
     QUADRATURE,
     TwoLayerModel,
@@ -68,7 +67,7 @@ from .model import (
     safe_norm,
     shear_angle,
 )
-from .solvers import ConvergenceError, NewtonSolver, outer_loop
+from .nonlinear import ConvergenceError, NewtonSolver, outer_loop
 
 # A prescribed motion: (load factor t, points x of shape (3, n)) -> displacement (2, n).
 Motion = Callable[[float, np.ndarray], np.ndarray]
@@ -295,7 +294,7 @@ def build_model(
     check_supported(cfg)
     if plate is not None:
         return FormingModel(plate, cfg, path=path)
-    mesh = plate_mesh.from_config(cfg["plate"], comm=comm)
+    mesh = meshing.from_config(cfg["plate"], comm=comm)
     return FormingModel(mesh, cfg, path=path)
 
 

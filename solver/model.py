@@ -24,7 +24,7 @@ from mpi4py import MPI
 
 from . import linear, materials
 from .config import Config, InputError, layer_of
-from .mesh import Plate
+from .meshing import Plate
 
 QUADRATURE = {"quadrature_degree": 2}
 VERTEX_QUADRATURE = {"quadrature_rule": "vertex", "quadrature_degree": 1}  # lumped, nodal

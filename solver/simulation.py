@@ -19,11 +19,10 @@ from typing import Any
 
 from mpi4py import MPI
 
-from . import linear, outputs, provenance
-from . import mesh as plate_mesh
+from . import linear, meshing, outputs, provenance
 from .config import Config, InputError
 from .model import TwoLayerModel, refuse_rigid_motions
-from .solvers import (
+from .nonlinear import (
     ConvergenceError,
     NewtonSolver,
     OuterResult,
@@ -61,7 +60,7 @@ def build_model(
     go to :class:`TwoLayerModel`."""
     if plate is not None:
         return TwoLayerModel(plate, cfg, body_forces=body_forces, **kwargs)
-    mesh = plate_mesh.from_config(cfg["plate"], comm=comm)
+    mesh = meshing.from_config(cfg["plate"], comm=comm)
     return TwoLayerModel(mesh, cfg, body_forces=body_forces, **kwargs)
 
 

@@ -21,7 +21,7 @@ from mpi4py import MPI
 
 from . import outputs, simulation
 from .config import Config
-from .solvers import NewtonSolver, outer_loop
+from .nonlinear import NewtonSolver, outer_loop
 
 # small ε needs more Newton steps than the default 50 (about 200 at ε = 1e-7)
 STUDY_PETSC = {"snes_max_it": 300}

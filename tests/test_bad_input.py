@@ -317,7 +317,7 @@ def test_output_folder_cannot_be_written(sub: str, tmp_path: Path) -> None:
 def test_check_size_is_sane() -> None:
     """The estimate passes the paper's mesh and a 1000 x 1000 one on this machine's memory,
     and refuses what exceeds it, at the measured bytes per cell."""
-    from solver import mesh
+    from solver import meshing as mesh
 
     limit = mesh.memory_limit()
     assert limit is not None and limit > 2**30

@@ -15,7 +15,7 @@ from conftest import cli
 from dolfinx import fem
 from mpi4py import MPI
 
-from solver import config, convergence, outputs, reference, simulation, solvers
+from solver import config, convergence, nonlinear, outputs, reference, simulation
 from solver.reference import pull_out_case, shear_lag
 
 L, U = reference.PULL_OUT_LENGTH, reference.PULL_OUT_DISPLACEMENT
@@ -66,7 +66,7 @@ def _pull_out(nx: int) -> dict[str, float]:
     dissipation, the largest slip and the slip length against the closed form."""
     cfg = pull_out_case("quadrilateral", "regularised").with_overrides({"plate.nx": nx})
     model = simulation.build_model(cfg)
-    newton = solvers.NewtonSolver(
+    newton = nonlinear.NewtonSolver(
         model.residual,
         model.jacobian,
         model.u,
@@ -79,7 +79,7 @@ def _pull_out(nx: int) -> dict[str, float]:
         _, reason, _ = newton.solve()
     finally:
         newton.destroy()
-    assert reason > 0, solvers.reason_name(reason)
+    assert reason > 0, nonlinear.reason_name(reason)
     e, eta, mu = cfg["material"]["thickness"], cfg["contact"]["eta"], cfg["contact"]["mu"]
     width = cfg["plate"]["width"]
     k1, k2 = (e * layer.knockdown * layer.E1 for layer in model.layers)

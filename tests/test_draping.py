@@ -18,13 +18,12 @@ from conftest import cli
 from dolfinx import fem, la
 from mpi4py import MPI
 
-from solver import config, draping, forming
-from solver import mesh as plate_mesh
+from solver import config, draping, forming, meshing
 
 
 def _plate(cfg, comm):
     p = cfg["plate"]
-    return plate_mesh.build(
+    return meshing.build(
         length=p["length"],
         width=p["width"],
         nx=p["nx"],

@@ -17,7 +17,7 @@ from conftest import cli, mpirun
 from dolfinx import fem
 from mpi4py import MPI
 
-from solver import config, outputs, simulation, solvers
+from solver import config, nonlinear, outputs, simulation
 from solver.model import TwoLayerModel
 
 TIGHT = {"solver.outer_tol": 1e-12, "solver.atol_factor": 1e-12}
@@ -37,7 +37,7 @@ def epsilon_study():
     exact_cfg = base.with_overrides({"contact.friction": "exact"})
     exact = simulation.run(exact_cfg, plate=plate, quiet=True)
     model = TwoLayerModel(plate, base.with_overrides({"contact.friction_quadrature": "vertex"}))
-    newton = solvers.NewtonSolver(
+    newton = nonlinear.NewtonSolver(
         model.residual, model.jacobian, model.u, model.bcs, atol_factor=TIGHT["solver.atol_factor"]
     )
     e = exact.model
@@ -50,7 +50,7 @@ def epsilon_study():
     try:
         for eps in (1e-3, 1e-4, 1e-5, 1e-6):
             model.params.eps.value = eps
-            solvers.outer_loop(model, newton, tol=1e-12, max_outer=30, log=lambda _: None)
+            nonlinear.outer_loop(model, newton, tol=1e-12, max_outer=30, log=lambda _: None)
             rows.append((eps, _norm(comm, diff) / size, outputs.summarise(model)))
     finally:
         newton.destroy()
@@ -202,7 +202,7 @@ def test_coupled_pressure_matches_the_outer_loop(case: str, overrides: dict) -> 
 
 def test_coupled_failure_falls_back_to_the_outer_loop(monkeypatch) -> None:
     def fail(model, newton, *, log):
-        raise solvers.ConvergenceError("coupled Newton did not converge: forced", [])
+        raise nonlinear.ConvergenceError("coupled Newton did not converge: forced", [])
 
     monkeypatch.setattr(simulation, "coupled_solve", fail)
     cfg = config.load("paper-slip").with_overrides({**SMALL, "contact.pressure": "coupled"})

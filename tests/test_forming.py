@@ -17,14 +17,13 @@ from conftest import cli
 from dolfinx import fem
 from mpi4py import MPI
 
-from solver import config, forming, simulation
-from solver import mesh as plate_mesh
+from solver import config, forming, meshing, simulation
 from solver.model import elastic_energy_density
 
 
 def _plate(cfg, comm):
     p = cfg["plate"]
-    return plate_mesh.build(
+    return meshing.build(
         length=p["length"],
         width=p["width"],
         nx=p["nx"],

@@ -19,7 +19,7 @@ from mpi4py import MPI
 
 from solver import config, linear, simulation
 from solver import model as model_module
-from solver.solvers import progress_monitor
+from solver.nonlinear import progress_monitor
 
 SMALL = {"plate.nx": 12, "plate.ny": 6}
 # the tolerances of tests/test_solver_options.py (paper-slip at |F| ≤ 1e-11 |F(u₀)|)

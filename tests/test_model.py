@@ -17,10 +17,9 @@ from dolfinx import mesh as dmesh
 from dolfinx.fem.petsc import LinearProblem
 from mpi4py import MPI
 
-from solver import config, materials
-from solver import mesh as plate_mesh
+from solver import config, materials, meshing
 from solver.model import TwoLayerModel
-from solver.solvers import NewtonSolver, outer_loop
+from solver.nonlinear import NewtonSolver, outer_loop
 
 COMM = MPI.COMM_WORLD
 SMALL = {"plate.nx": 12, "plate.ny": 6}
@@ -35,9 +34,9 @@ def case(name: str = "paper", **overrides: Any) -> config.Config:
     return config.load(name).with_overrides({**SMALL, **overrides})
 
 
-def plate_of(cfg: config.Config) -> plate_mesh.Plate:
+def plate_of(cfg: config.Config) -> meshing.Plate:
     p = cfg["plate"]
-    return plate_mesh.build(
+    return meshing.build(
         length=p["length"], width=p["width"], nx=p["nx"], ny=p["ny"], cell=p["cell"], comm=COMM
     )
 
@@ -112,7 +111,7 @@ def voigt(eps: ufl.core.expr.Expr) -> ufl.core.expr.Expr:
 
 
 def linear_elastic_solve(
-    plate: plate_mesh.Plate, C: np.ndarray, thickness: float, dirichlet: list[dict]
+    plate: meshing.Plate, C: np.ndarray, thickness: float, dirichlet: list[dict]
 ) -> fem.Function:
     """An independent plane-stress solve: ∫ e ε(v)ᵀ C ε(u) dx = 0 with Dirichlet data.
 

@@ -15,8 +15,7 @@ from pathlib import Path
 import pytest
 from conftest import ROOT
 
-from solver import mesh as plate_mesh
-from solver import provenance
+from solver import meshing, provenance
 
 pytestmark = pytest.mark.serial_only
 
@@ -26,9 +25,9 @@ SOURCES = ("pyproject.toml", "README.md", "solver", "demos", "benchmarks")
 
 def test_meshes_plate_geo_is_the_package_s_geometry():
     checkout = ROOT / "meshes" / "plate.geo"
-    assert checkout.resolve() == plate_mesh.geometry_file().resolve()
-    assert plate_mesh.geometry_file().parent.name == "solver"
-    assert "Physical Curve" in plate_mesh.geometry_file().read_text()
+    assert checkout.resolve() == meshing.geometry_file().resolve()
+    assert meshing.geometry_file().parent.name == "solver"
+    assert "Physical Curve" in meshing.geometry_file().read_text()
 
 
 def test_every_dependency_is_registered_here():

@@ -8,7 +8,7 @@ import pytest
 from dolfinx import fem
 from mpi4py import MPI
 
-from solver import outputs, reference, simulation, solvers
+from solver import nonlinear, outputs, reference, simulation
 from solver.reference import pull_out_case, shear_lag
 
 L, U, NX = reference.PULL_OUT_LENGTH, reference.PULL_OUT_DISPLACEMENT, reference.PULL_OUT_NX
@@ -22,7 +22,7 @@ def test_pull_out_matches_shear_lag(cell: str, friction: str) -> None:
     # regularised: the line search descends the energy (on |F| it stalls at the kink of ρ_ε,
     # where the stick stiffness μp/ε dwarfs the elastic one); exact: semismooth Newton on |F|
     energy = None if friction == "exact" else fem.form(model.energy)
-    newton = solvers.NewtonSolver(
+    newton = nonlinear.NewtonSolver(
         model.residual, model.jacobian, model.u, model.bcs, atol_factor=1e-10, objective=energy
     )
     try:  # p = η frozen: one reduced solve, no pressure loop
@@ -30,7 +30,7 @@ def test_pull_out_matches_shear_lag(cell: str, friction: str) -> None:
         its, reason, _ = newton.solve()
     finally:
         newton.destroy()
-    assert reason > 0, solvers.reason_name(reason)
+    assert reason > 0, nonlinear.reason_name(reason)
 
     e, eta, mu = cfg["material"]["thickness"], cfg["contact"]["eta"], cfg["contact"]["mu"]
     k1, k2 = (e * layer.knockdown * layer.E1 for layer in model.layers)  # E1: modulus along x

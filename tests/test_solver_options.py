@@ -13,7 +13,7 @@ from dolfinx.fem import petsc as fem_petsc
 from mpi4py import MPI
 
 from solver import config, simulation
-from solver.solvers import NewtonSolver, PrimalDualNewtonSolver, SubstitutionSolver
+from solver.nonlinear import NewtonSolver, PrimalDualNewtonSolver, SubstitutionSolver
 
 SMALL = {"plate.nx": 12, "plate.ny": 6}
 # paper-slip at |F| ≤ 1e-11 |F(u₀)|: along a slip direction only the elastic stiffness (~e E ≈ 1e4

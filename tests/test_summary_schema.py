@@ -9,7 +9,7 @@ import jsonschema
 import pytest
 
 from solver import config, provenance, simulation
-from solver.solvers import ConvergenceError
+from solver.nonlinear import ConvergenceError
 
 SMALL = {"plate.nx": 8, "plate.ny": 4}
 

@@ -7,8 +7,7 @@ import ufl
 from dolfinx import fem
 from mpi4py import MPI
 
-from solver import config, simulation
-from solver import mesh as plate_mesh
+from solver import config, meshing, simulation
 
 COMM = MPI.COMM_WORLD
 
@@ -21,7 +20,7 @@ def _global(n_local: int) -> int:
 def test_structured_plate_sizes_and_groups(cell: str, per_quad: int) -> None:
     """nx × ny cells (two triangles per quad), (nx+1)(ny+1) nodes, Γ₀ and Γ₁ of length W."""
     nx, ny, length, width = 9, 5, 450.0, 250.0
-    plate = plate_mesh.build(length=length, width=width, nx=nx, ny=ny, cell=cell, comm=COMM)
+    plate = meshing.build(length=length, width=width, nx=nx, ny=ny, cell=cell, comm=COMM)
     mesh = plate.mesh
     tdim = mesh.topology.dim
     assert mesh.topology.index_map(tdim).size_global == per_quad * nx * ny
@@ -54,7 +53,7 @@ def test_a_users_msh_gives_the_generated_plate_answer(tmp_path_factory) -> None:
         gmsh.option.setNumber("General.Terminal", 0)
         for name, value in (("L", 450.0), ("W", 250.0), ("nx", 17), ("ny", 10), ("quads", 1)):
             gmsh.parser.setNumber(name, [float(value)])
-        gmsh.merge(str(plate_mesh.geometry_file()))
+        gmsh.merge(str(meshing.geometry_file()))
         gmsh.model.mesh.generate(2)
         gmsh.write(path)
         gmsh.finalize()
