@@ -86,7 +86,7 @@ class NewtonSolver:
         self.atol_factor = atol_factor
         self.b = fem_petsc.create_vector(residual)
         self.A = fem_petsc.create_matrix(jacobian)
-        self.x = self.b.copy()  # SNES iterates in its own vector (pitfall 1 of DOLFINx 0.9)
+        self.x = self.b.copy()  # SNES iterates in its own vector, never in u's
 
         self.prefix = f"warpweft{next(_prefixes)}_"
         db = PETSc.Options()
@@ -159,7 +159,7 @@ class NewtonSolver:
         """Newton from the current u; returns (iterations, converged reason, final |F|)."""
         if self.atol is None:
             # Absolute tolerance scaled by the load: |F(u₀)| with u₀ the lifted boundary values.
-            # A relative one would chase round-off after a warm start (pitfall 3).
+            # A relative one would chase round-off after a warm start, where |F(u₀)| is tiny.
             scale = self.residual_norm()
             self.atol = max(self.atol_factor * scale, 1e-300)
             rtol, _, stol, max_it = self.snes.getTolerances()

@@ -22,7 +22,7 @@ from solver import model as model_module
 from solver.nonlinear import progress_monitor
 
 SMALL = {"plate.nx": 12, "plate.ny": 6}
-# the tolerances of tests/test_solver_options.py (paper-slip at |F| ≤ 1e-11 |F(u₀)|)
+# the tolerances of tests/test_nonlinear.py (paper-slip at |F| ≤ 1e-11 |F(u₀)|)
 TIGHT = {"paper-slip": {"solver.atol_factor": 1e-11}, "paper": {}}
 FIGURES = ("max_slip", "slip_area_fraction", "elastic_energy", "friction_dissipation")
 
@@ -34,7 +34,7 @@ def _solve(case: str, **overrides):
 
 @pytest.fixture(scope="module")
 def newton_lu():
-    """Plain Newton with MUMPS LU, the reference of tests/test_solver_options.py."""
+    """Plain Newton with MUMPS LU, the reference of tests/test_nonlinear.py."""
     return {c: _solve(c, **{"solver.inner": "newton"}).summary for c in ("paper-slip", "paper")}
 
 

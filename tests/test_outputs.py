@@ -1,20 +1,78 @@
-"""The output folder's guarantees (issue 7), in process, serially and under ``mpirun -n 2``:
-a commit swaps one run's result set for the previous one, a failed run keeps no fields (or only
-``*.FAILED.*`` ones), bad input leaves nothing behind; and unknown PETSc options are detected.
-"""
+"""Post-processing and the output folder (solver/outputs.py), in process, serially and under
+``mpirun -n 2``.
+
+The a-posteriori check of Coulomb's law (eqs. 7–8) on the solutions of the shipped cases: σ_T is
+the friction force per unit area on layer 1; at every quadrature point of the friction integral
+|σ_T| ≤ μ p(u), and where the layers slide the slip opposes it (ū = −γ σ_T, γ > 0).  The folder's
+guarantees: a commit swaps one run's result set for the previous one, a failed run keeps no
+fields (or only ``*.FAILED.*`` ones), bad input leaves nothing behind; and unknown PETSc
+options are detected."""
 
 from __future__ import annotations
 
 import os
 from pathlib import Path
 
+import numpy as np
 import pytest
 from dolfinx import fem, io, mesh
 from mpi4py import MPI
 from petsc4py import PETSc
 
-from solver import outputs, simulation
+from solver import config, outputs, simulation
 from solver.config import InputError
+
+SMALL = {"plate.nx": 12, "plate.ny": 6, "material.theta": 30.0}
+# paper-slip with a tenth of its pressure: most of the small plate slides, some of it sticks
+SLIDING = {**SMALL, "contact.eta": 0.187}
+
+
+def _solve(case: str, overrides: dict) -> simulation.Simulation:
+    return simulation.run(config.load(case).with_overrides(overrides), quiet=True)
+
+
+@pytest.mark.parametrize(
+    ("case", "overrides"),
+    [
+        ("paper", SMALL),
+        ("paper-slip", SMALL),
+        ("paper-slip", SLIDING),
+        ("paper-slip", {**SLIDING, "contact.friction": "exact"}),
+        ("paper-slip", {**SLIDING, "contact.friction_quadrature": "vertex"}),
+    ],
+    ids=["paper", "paper-slip", "sliding", "sliding-exact", "sliding-vertex"],
+)
+def test_coulomb_law_holds(case: str, overrides: dict) -> None:
+    sim = _solve(case, overrides)
+    c = sim.summary["coulomb"]
+    tol = sim.cfg["solver"]["outer_tol"]  # σ_T used the pressure of the last solve, not p(u)
+    assert 0.0 <= c["max_traction_ratio"] <= 1.0 + tol
+    assert c["stick_fraction"] + c["slip_fraction"] == pytest.approx(1.0, abs=1e-12)
+    assert 0.0 <= c["slip_fraction"] <= 1.0
+    assert c["slip_misalignment"] <= 1e-8
+    if "contact.eta" in overrides:  # the sliding variant: both zones present
+        assert 0.0 < c["slip_fraction"] < 1.0
+        # where it slides, the traction is saturated: |σ_T| = μ p up to the pressure update
+        assert c["max_traction_ratio"] == pytest.approx(1.0, abs=tol)
+    if sim.model.exact:
+        # stick rows of the semismooth Newton read r ū_i w_i = residual: ū = 0 to solver tol
+        model = sim.model
+        n = model.P.dofmap.index_map.size_local
+        w_min = MPI.COMM_WORLD.allreduce(model._lumped_mass.array[:n].min(), op=MPI.MIN)
+        bound = sim.summary["history"][-1]["residual"] / (model.augmentation.value * w_min)
+        assert c["max_stick_slip"] <= bound
+    else:
+        assert c["max_stick_slip"] < sim.cfg["contact"]["eps"]
+
+
+def test_traction_is_written_and_opposes_the_slip() -> None:
+    sim = _solve("paper-slip", SLIDING)
+    by_name = {f.name: f for f in outputs.fields(sim.model)}
+    sigma = by_name["sigma_T"].x.array.reshape(-1, 2)
+    slip = by_name["slip"].x.array.reshape(-1, 2)
+    power = -np.einsum("ij,ij->i", sigma, slip)  # −σ_T·ū: the friction dissipates
+    assert power.min(initial=0.0) >= -1e-12 * np.abs(power).max(initial=1.0)
+    assert MPI.COMM_WORLD.allreduce(float(power.max(initial=0.0)), op=MPI.MAX) > 0.0
 
 
 @pytest.fixture

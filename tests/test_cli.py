@@ -1,4 +1,4 @@
-"""The table of bad inputs (issue 7): each one gives exit code 2 and a single line on stderr
+"""The command line's table of bad inputs: each one gives exit code 2 and a single line on stderr
 that names the key or file and what is allowed, no traceback, and writes nothing: a folder
 holding an earlier run's results is left byte for byte as it was.
 

@@ -1,4 +1,4 @@
-"""The inner solvers and the benchmark (issue 5): primal-dual Newton and the paper's successive
+"""The inner solvers (solver/nonlinear.py) and the benchmark: primal-dual Newton and the paper's successive
 substitution (eq. 25) give plain Newton's answer; the primal-dual tangent is Newton's where
 λ = μp ū/|ū| and the substitution operator where λ = 0; ``bench --quick`` writes its JSON."""
 
