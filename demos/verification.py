@@ -12,7 +12,7 @@
 # variational inequality (18) it set out to solve.  This demo does, in six parts; each prints
 # a markdown table (run it with `./warpweft demo verification [--np 2]`, about two minutes on
 # two cores).  The closed forms of parts 4 and 5 are in `solver/reference.py`; the tests
-# `tests/test_outputs.py`, `test_exact.py` and `test_reference.py` assert the
+# `tests/test_outputs.py`, `test_friction.py` and `test_reference.py` assert the
 # same properties on smaller meshes.
 
 # +

@@ -5,7 +5,11 @@ Coulomb friction under the explicit contact pressure p(u) of eq. (13).
 
 The modules, one concept each, in the order of the stack:
 :mod:`solver.materials` (κ, the rotated stiffness), :mod:`solver.meshing` (the plate),
-:mod:`solver.model` (energy, pressure, friction), :mod:`solver.nonlinear` (SNES Newton,
+:mod:`solver.kinematics` (small and finite strain, the membrane: strain, pressure, shear
+angle), :mod:`solver.friction` (the regularised, incremental and exact friction laws, their
+quadrature), :mod:`solver.coupling` (the outer pressure loop, or p in the residual),
+:mod:`solver.loading` (the typed loading specs, fixed or load-factor boundary values),
+:mod:`solver.model` (the model composed of them), :mod:`solver.nonlinear` (SNES Newton,
 primal–dual Newton, substitution, the pressure loop), :mod:`solver.linear` (the direct and
 the iterative linear solvers), :mod:`solver.simulation` (a case end to end),
 :mod:`solver.studies` (η and ε sweeps), :mod:`solver.convergence` (mesh refinement studies,

@@ -106,7 +106,7 @@ class Net:
         """γ in degrees at every crossover with four neighbours (NaN elsewhere).
 
         Positive when the angle between the yarns closes below 90°, as in
-        :func:`solver.model.shear_angle`."""
+        :func:`solver.kinematics.shear_angle`."""
         P = self.nodes
         gamma = np.full(P.shape[:2], np.nan)
         a = P[2:, 1:-1] - P[:-2, 1:-1]  # along yarn 1

@@ -31,7 +31,7 @@ two-layer model of :mod:`solver.model`:
   traction τ < μp would creep by ετ/μp per step, and the answer would depend on the step
   count.)  The dissipation μ∫p|Δū_p| is summed over the steps.
 * **Fibres follow the deformation.**  The yarn directions are F¹a₁ and F²a₂; the shear angle
-  γ = π/2 − ∠(F¹a₁, F²a₂) is :func:`solver.model.shear_angle` (the paper's φ), output per cell.
+  γ = π/2 − ∠(F¹a₁, F²a₂) is :func:`solver.kinematics.shear_angle` (the paper's φ), output per cell.
   Above ``forming.locking_angle`` the run warns and marks the cells.
 
 Loading is quasi-static: the prescribed displacements (and tractions) are scaled by a load
@@ -49,72 +49,36 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import basix.ufl
 import numpy as np
 import ufl
 from dolfinx import default_scalar_type, fem, io
 from mpi4py import MPI
 
-from . import materials, meshing, outputs
+from . import meshing, outputs
 from .config import Config, InputError
+from .friction import SLIDING, IncrementalFriction, slip_return  # noqa: F401
+from .kinematics import (  # noqa: F401  (forming's equations, importable from here as before)
+    FiniteStrain,
+    finite_contact_pressure,
+    green_lagrange,
+    stretch,
+    svk_energy_density,
+)
+from .loading import LoadFactor, Motion
 from .meshing import Plate
 from .model import (
-    QUADRATURE,
     TwoLayerModel,
-    fibre_image,
+    coupling_from_config,
+    friction_from_config,
+    refusal,
     refuse_rigid_motions,
-    rho_eps,
-    safe_norm,
-    shear_angle,
 )
 from .nonlinear import ConvergenceError, NewtonSolver, outer_loop
 
-# A prescribed motion: (load factor t, points x of shape (3, n)) -> displacement (2, n).
-Motion = Callable[[float, np.ndarray], np.ndarray]
-
-SLIDING = 1e-6  # a step slides where it adds more than SLIDING ε of irreversible slip
 SERIES_FILE = "forming.xdmf"  # the time series, one time per load step
 
 
 # --- the equations of forming, once each ------------------------------------------------------
-
-
-def green_lagrange(u: ufl.core.expr.Expr) -> ufl.core.expr.Expr:
-    """E(u) = ½(∇u + ∇uᵀ + ∇uᵀ∇u), the complete Saint-Venant–Kirchhoff strain (§6).
-
-    For a membrane in space (u with three components on the plane, F = [I₂; 0] + ∇u) the same
-    E = ½(FᵀF − I₂) = ½(∇ₚu + ∇ₚuᵀ + ∇uᵀ∇u), ∇ₚu the in-plane rows of ∇u."""
-    G = ufl.grad(u)
-    if ufl.shape(u)[0] == 2:
-        return 0.5 * (G + G.T + G.T * G)
-    Gp = ufl.as_matrix([[G[i, j] for j in range(2)] for i in range(2)])
-    return 0.5 * (Gp + Gp.T + G.T * G)
-
-
-def svk_energy_density(u, *, S, kappa, R, thickness) -> ufl.core.expr.Expr:
-    """(e/2) σ'(E'):E' of one layer, with E' = Rᵀ E(u) R and σ' = κ S⁻¹ E' (eqs. 1, 4, §6)."""
-    E_f = materials.fibre_strain(green_lagrange(u), R)
-    return 0.5 * thickness * ufl.dot(materials.stress_fibre(E_f, S, kappa), materials.voigt(E_f))
-
-
-def slip_return(x: ufl.core.expr.Expr, eps) -> ufl.core.expr.Expr:
-    """Δū_p = (1 − ε/|x|) x if |x| > ε, else 0: the irreversible part of the trial slip x, the
-    minimiser Δū_p of (μp/2ε)|x − Δū_p|² + μp|Δū_p|, whose minimum is μp ρ_ε(x) (eq. 21)."""
-    inelastic = (1.0 - eps / safe_norm(x, eps)) * x
-    return ufl.conditional(ufl.gt(ufl.dot(x, x), eps**2), inelastic, 0.0 * x)
-
-
-def stretch(u: ufl.core.expr.Expr, a: ufl.core.expr.Expr) -> ufl.core.expr.Expr:
-    """λ = |F a| = |a + (a·∇)u| (eq. 11, along the fibre direction a of the layer)."""
-    Fa = fibre_image(u, a)
-    return ufl.sqrt(ufl.dot(Fa, Fa))
-
-
-def finite_contact_pressure(u1, u2, *, eta, R) -> ufl.core.expr.Expr:
-    """p = η/2 (λ¹(u¹) + λ²(u²)) (eq. 10 with the complete stretch (11))."""
-    a1 = R * ufl.as_vector([1.0, 0.0])
-    a2 = R * ufl.as_vector([0.0, 1.0])
-    return 0.5 * eta * (stretch(u1, a1) + stretch(u2, a2))
 
 
 def kinematic_shear_angle(*, length: float, width: float, displacement: float) -> float | None:
@@ -157,7 +121,9 @@ def central_zone_indicator(X, *, length: float, width: float) -> ufl.core.expr.E
 
 
 class FormingModel(TwoLayerModel):
-    """The two-layer model with finite strains, the complete stretch and incremental friction.
+    """The two-layer model with finite strains, the complete stretch and incremental friction:
+    :class:`kinematics.FiniteStrain`, :class:`friction.IncrementalFriction` and the loads of
+    :class:`loading.LoadFactor`, composed by :class:`TwoLayerModel` (its forms, built once).
 
     ``path`` (optional) prescribes the boundary motion of both layers at load factor t on the
     Dirichlet boundaries of the configuration, instead of t times their values.
@@ -168,107 +134,48 @@ class FormingModel(TwoLayerModel):
     def __init__(
         self, plate: Plate, cfg: Config, *, body_forces=None, path: Motion | None = None
     ) -> None:
-        self._path = path
         self.proportional = path is None  # the loads are t times their final values
-        self.load = None  # set in _dirichlet, which the base class calls
-        super().__init__(plate, cfg, body_forces=body_forces)
-        prm = self.params
+        super().__init__(
+            plate,
+            cfg,
+            body_forces=body_forces,
+            kinematics=FiniteStrain(),
+            friction_law=forming_friction(cfg),
+            coupling=coupling_from_config(cfg),
+            supports=LoadFactor(path=path),
+        )
+        law, supports = self.friction_law, self.supports
         self.u_old = fem.Function(self.V, name="u at the last accepted step")
         self.u_older = fem.Function(self.V)  # one step further back, for the predictor
         u1_old, u2_old = ufl.split(self.u_old)
         self.slip_increment = self.slip - (u1_old - u2_old)  # ū − ū_n, for the output
-        # ū_p, the irreversible slip, lives at the quadrature points of the friction term
-        points = basix.ufl.quadrature_element(
-            self.mesh.topology.cell_name(), value_shape=(2,), degree=QUADRATURE["quadrature_degree"]
-        )
-        self.Lq = fem.functionspace(self.mesh, points)
-        self.slip_plastic = fem.Function(self.Lq, name="irreversible slip")
-        self.slip_trial = self.slip - self.slip_plastic  # x = ū − ū_p,n
-        self.plastic_update = fem.Expression(
-            self.slip_plastic + slip_return(self.slip_trial, prm.eps),
-            self.Lq.element.interpolation_points(),
-        )
-
-        self.elastic = sum(
-            svk_energy_density(
-                ui, S=prm.S[a], kappa=prm.kappa[a], R=self.R, thickness=prm.thickness
-            )
-            * self.dx
-            for a, ui in enumerate((self.u1, self.u2))
-        )
-        self.friction = prm.mu * self.p * rho_eps(self.slip_trial, prm.eps) * self.dx
-        self.energy = self.elastic + self.friction - self.load * self.external
-
-        v = ufl.TestFunction(self.V)
-        du = ufl.TrialFunction(self.V)
-        self.residual_ufl = ufl.derivative(self.energy, self.u, v)
-        self.jacobian_ufl = ufl.derivative(self.residual_ufl, self.u, du)
-        self.residual = fem.form(self.residual_ufl)
-        self.jacobian = fem.form(self.jacobian_ufl)
-
-        self.pressure_ufl = finite_contact_pressure(self.u1, self.u2, eta=prm.eta, R=self.R)
-        self.pressure_expr = fem.Expression(
-            self.pressure_ufl, self.P.element.interpolation_points()
-        )
-        self.shear_ufl = shear_angle(self.u1, self.u2, R=self.R)  # degrees
-        self.shear_expr = fem.Expression(self.shear_ufl, self.Q.element.interpolation_points())
-
-    def _dirichlet(self) -> list[fem.DirichletBC]:
-        """One condition on all constrained dofs, valued by g = t g₁ (or the path at t)."""
-        self.load = fem.Constant(self.mesh, default_scalar_type(0.0))
-        self.g = fem.Function(self.V, name="boundary values")
-        self.g_final = fem.Function(self.V)
-        fdim = self.mesh.topology.dim - 1
-        constrained = [np.zeros(0, dtype=np.int32)]
-        for item in self.cfg["loading"]["dirichlet"]:
-            facets = self.plate.facets(item["boundary"])
-            for layer in item["layers"]:
-                for comp, value in enumerate(item["value"]):
-                    if value is None:  # "free"
-                        continue
-                    sub = self.layer_space(layer).sub(comp)
-                    dofs = fem.locate_dofs_topological(sub, fdim, facets)
-                    self.g_final.x.array[dofs] = value
-                    constrained.append(dofs)
-        dofs = np.unique(np.concatenate(constrained)).astype(np.int32)
-        return [fem.dirichletbc(self.g, dofs)]
+        self.Lq, self.slip_plastic = law.Lq, law.slip_plastic  # ū_p at the quadrature points
+        self.slip_trial = law.slip_trial  # x = ū − ū_p,n
+        self.plastic_update = law.plastic_update
+        self.load, self.g, self.g_final = supports.load, supports.g, supports.g_final
 
     def set_load(self, t: float) -> None:
         """Boundary values and external loads at load factor t."""
-        self.load.value = t
-        if self._path is None:
-            self.g.x.array[:] = t * self.g_final.x.array
-        else:
-            for a in range(2):
-                self.g.sub(a).interpolate(lambda x: self._path(t, x))
-        self.g.x.scatter_forward()
-
-    def update_shear_angle(self, target: fem.Function) -> None:
-        """target ← γ in degrees, per cell."""
-        target.interpolate(self.shear_expr)
-        target.x.scatter_forward()
+        self.supports.set(t)
 
     def accept_step(self) -> None:
         """The solved state becomes the start of the next step: ū_p ← ū_p + Δū_p, u_n ← u."""
-        self.slip_plastic.interpolate(self.plastic_update)
-        self.slip_plastic.x.scatter_forward()
+        self.friction_law.accept()
         self.u_older.x.array[:] = self.u_old.x.array
         self.u_old.x.array[:] = self.u.x.array
 
 
+def forming_friction(cfg: Config):
+    """The friction law of forming: regularised friction on the increment (incremental)."""
+    law = friction_from_config(cfg)
+    return IncrementalFriction(law.quadrature) if law.name == "regularised" else law
+
+
 def check_supported(cfg: Config) -> None:
-    """Forming uses the regularised friction of eq. (21) with the pressure loop of §5.2."""
-    contact = cfg["contact"]
-    for key, allowed in (("friction", "regularised"), ("pressure", "outer")):
-        if contact.get(key, allowed) != allowed:
-            raise InputError(
-                f"contact.{key} = {contact[key]!r}: forming (forming.steps >= 1) supports "
-                f"{allowed!r} only"
-            )
-    if contact.get("friction_quadrature", "auto") == "vertex":
-        raise InputError(
-            "contact.friction_quadrature = 'vertex': forming supports 'gauss' (or 'auto') only"
-        )
+    """Forming composes finite strain, incremental friction and the pressure loop of §5.2."""
+    reason = refusal(FiniteStrain(), forming_friction(cfg), coupling_from_config(cfg))
+    if reason is not None:
+        raise InputError(reason)
     if cfg["forming"]["specimen"] == "bias-extension":
         plate = cfg["plate"]
         if plate["mesh_file"] or plate["length"] <= plate["width"]:

@@ -8,6 +8,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
+import basix.ufl
 import numpy as np
 import ufl
 from dolfinx import fem
@@ -15,6 +16,7 @@ from dolfinx.fem import petsc as fem_petsc
 from mpi4py import MPI
 from petsc4py import PETSc
 
+from .friction import QUADRATURE, dual_friction_tangent, lagged_friction_operator, safe_norm
 from .model import TwoLayerModel
 
 # Newton with the bt line search on the residual-norm merit, and a direct solve by MUMPS.
@@ -189,9 +191,90 @@ class NewtonSolver:
         self.x.destroy()
 
 
+# --- the forms of one solver each -------------------------------------------------------------
+
+
+def _elastic_hessian(model: TwoLayerModel, v, du) -> ufl.Form:
+    return ufl.derivative(ufl.derivative(model.elastic, model.u, v), model.u, du)
+
+
+def substitution_jacobian(model: TwoLayerModel) -> fem.Form:
+    """The matrix of one successive-substitution step (eq. 25) at the current u: the elastic
+    operator plus μ p times the lagged friction operator."""
+    v, du = ufl.TestFunction(model.V), ufl.TrialFunction(model.V)
+    dv1, dv2 = model.split(v)[:2]
+    dd1, dd2 = model.split(du)[:2]
+    elastic = _elastic_hessian(model, v, du)
+    prm = model.params
+    lagged = lagged_friction_operator(dd1 - dd2, dv1 - dv2, model.slip, prm.eps)
+    friction = prm.mu * model.p_friction * lagged * model.dx_friction
+    return fem.form(elastic + friction)
+
+
+@dataclass
+class PrimalDual:
+    """The friction force λ of primal–dual Newton, its update and the Jacobian that uses it."""
+
+    u: fem.Function
+    u_prev: fem.Function  # the iterate of the previous update
+    lam: fem.Function  # λ, projected onto |λ| ≤ μp
+    trial_lam: fem.Function  # λ before the projection
+    first: fem.Expression
+    linearised: fem.Expression
+    projected: fem.Expression
+    jacobian: fem.Form
+
+    def update(self, *, first: bool) -> None:
+        """λ ← P(λ linearised at the previous iterate, evaluated at the current one)."""
+        self.trial_lam.interpolate(self.first if first else self.linearised)
+        self.lam.interpolate(self.projected)
+        self.u_prev.x.array[:] = self.u.x.array
+
+
+def primal_dual(model: TwoLayerModel) -> PrimalDual:
+    """The forms of primal–dual Newton (see :func:`friction.dual_friction_tangent`): the
+    friction force λ lives at the quadrature points of the friction term."""
+    prm = model.params
+    qe = basix.ufl.quadrature_element(
+        model.mesh.topology.cell_name(), value_shape=(2,), degree=QUADRATURE["quadrature_degree"]
+    )
+    L = fem.functionspace(model.mesh, qe)
+    lam, trial_lam = fem.Function(L, name="lambda"), fem.Function(L)
+    u_prev = fem.Function(model.V)
+    mu_p, eps = prm.mu * model.p_friction, prm.eps
+    slip, prev = model.slip, model.split(u_prev)[0] - model.split(u_prev)[1]
+    slides = lambda x: ufl.gt(ufl.dot(x, x), eps**2)  # noqa: E731
+    # λ linearised at the previous iterate; at the first iterate λ = μ p ∂ρ_ε(ū) (Newton)
+    stick = mu_p * slip / eps
+    first = ufl.conditional(slides(slip), mu_p * slip / safe_norm(slip, eps), stick)
+    tangent = dual_friction_tangent(slip - prev, prev, lam, mu_p=mu_p, eps=eps)
+    linearised = ufl.conditional(slides(prev), mu_p * prev / safe_norm(prev, eps) + tangent, stick)
+    size = ufl.sqrt(ufl.dot(trial_lam, trial_lam))
+    shrunk = mu_p * trial_lam / ufl.max_value(size, 1e-300)
+    projected = ufl.conditional(ufl.gt(size, mu_p), shrunk, trial_lam)  # onto |λ| ≤ μp
+    points = L.element.interpolation_points()
+    v, du = ufl.TestFunction(model.V), ufl.TrialFunction(model.V)
+    dv, dd = model.split(v), model.split(du)
+    v_bar, d_bar = dv[0] - dv[1], dd[0] - dd[1]
+    sliding = ufl.conditional(slides(slip), 1.0, 0.0)
+    friction = sliding * ufl.dot(
+        dual_friction_tangent(d_bar, slip, lam, mu_p=mu_p, eps=eps), v_bar
+    ) + (1.0 - sliding) * (mu_p / eps) * ufl.dot(d_bar, v_bar)
+    return PrimalDual(
+        u=model.u,
+        u_prev=u_prev,
+        lam=lam,
+        trial_lam=trial_lam,
+        first=fem.Expression(first, points),
+        linearised=fem.Expression(linearised, points),
+        projected=fem.Expression(projected, points),
+        jacobian=fem.form(_elastic_hessian(model, v, du) + friction * model.dx),
+    )
+
+
 class SubstitutionSolver(NewtonSolver):
     """The paper's successive substitution (eq. 25): each step solves the linear system with
-    the friction operator frozen at the previous iterate (``model.substitution_jacobian``).
+    the friction operator frozen at the previous iterate (:func:`substitution_jacobian`).
 
     It is SNES with full steps and that operator in place of the Jacobian: at u^{k-1} the lagged
     residual equals F(u^{k-1}), so u^k = u^{k-1} − A(u^{k-1})⁻¹F(u^{k-1}) is eq. (25).  The sparsity
@@ -210,7 +293,7 @@ class SubstitutionSolver(NewtonSolver):
     def __init__(self, model: TwoLayerModel, *, options=None, atol_factor: float = 1e-9) -> None:
         super().__init__(
             model.residual,
-            model.substitution_jacobian(),
+            substitution_jacobian(model),
             model.u,
             model.bcs,
             options={**self.PETSC, **(options or {})},
@@ -223,9 +306,10 @@ class PrimalDualNewtonSolver(NewtonSolver):
 
     The friction force λ (at the quadrature points) is an iterate of its own: before each
     Jacobian it is linearised from the previous iterate and projected onto |λ| ≤ μp, and the
-    Jacobian uses it in :func:`model.dual_friction_tangent`.  Primal Newton (λ = μp ū/|ū|) needs
-    45 steps on paper-slip 34×19 and fails at 136×76: its tangent has no stiffness along the slip
-    direction, and the bt line search then takes tiny steps; this method needs 10 + 2 and 13 + 3.
+    Jacobian (:func:`primal_dual`) uses it in :func:`friction.dual_friction_tangent`.  Primal
+    Newton (λ = μp ū/|ū|) needs 45 steps on paper-slip 34×19 and fails at 136×76: its tangent
+    has no stiffness along the slip direction, and the bt line search then takes tiny steps;
+    this method needs 10 + 2 and 13 + 3.
     The residual, its tolerance and so the answer are those of Newton.
     """
 
@@ -251,7 +335,7 @@ class PrimalDualNewtonSolver(NewtonSolver):
         refactor_its: int = 8,
         reuse_drop: float = 0.1,
     ) -> None:
-        self.pd = model.primal_dual()
+        self.pd = primal_dual(model)
         self._first = self._new_solve = True
         self._last_fnorm = 0.0
         self.refactor_its, self.reuse_drop = refactor_its, reuse_drop

@@ -16,9 +16,10 @@ from dolfinx import default_scalar_type, fem
 from dolfinx import mesh as dmesh
 from dolfinx.fem.petsc import LinearProblem
 from mpi4py import MPI
+from petsc4py import PETSc
 
-from solver import config, materials, meshing
-from solver.model import TwoLayerModel
+from solver import config, coupling, friction, kinematics, materials, meshing
+from solver.model import TwoLayerModel, refusal
 from solver.nonlinear import NewtonSolver, outer_loop
 
 COMM = MPI.COMM_WORLD
@@ -404,3 +405,117 @@ def test_reactions_balance(name: str, overrides: dict) -> None:
     for comp in "xy":
         left, right = s["reaction_left"][comp], s["reaction_right"][comp]
         assert abs(left + right) <= math.sqrt(s["dofs"]) * residual + 1e-12 * scale
+
+
+# --- the composition: every combination is built or refused in one line -------------------------
+
+KINEMATICS = {"small": kinematics.SmallStrain, "finite": kinematics.FiniteStrain}
+LAWS = {
+    "regularised": friction.RegularisedFriction,
+    "incremental": friction.IncrementalFriction,
+    "exact": friction.ExactFriction,
+}
+RULES = {"gauss": friction.GaussQuadrature, "vertex": friction.VertexQuadrature}
+COUPLINGS = {"outer": coupling.OuterLoop, "coupled": coupling.CoupledPressure}
+
+
+def _smooth(a: float, b: float):
+    """A smooth field of x (the same on every rank, whatever the partition)."""
+    return lambda x: np.vstack([a * np.sin(x[0] / 97.0 + b), a * np.cos(x[1] / 53.0 - b)])
+
+
+def _directional_derivative_error(model: TwoLayerModel) -> float:
+    """|J δ − (F(u + hδ) − F(u − hδ))/2h| / |J δ| at a smooth u, δ: the Jacobian is the
+    derivative of the residual."""
+    from dolfinx.fem import petsc as fem_petsc
+
+    u0, du = fem.Function(model.V), fem.Function(model.V)
+    for i in range(model.V.num_sub_spaces):
+        if model.V.sub(i).num_sub_spaces == 2:  # u¹, u², λ
+            u0.sub(i).interpolate(_smooth(0.3 * (i + 1), 0.1 * i))
+            du.sub(i).interpolate(_smooth(1.0, 0.7 + i))
+        else:  # the pressure p: a value near η
+            u0.sub(i).interpolate(lambda x: 1.0 + 0.0 * x[0])
+            du.sub(i).interpolate(lambda x: np.sin(x[0] / 31.0))
+    h = 1e-6
+
+    def residual_at(s: float):
+        model.u.x.array[:] = u0.x.array + s * du.x.array
+        model.u.x.scatter_forward()
+        b = fem_petsc.assemble_vector(model.residual)
+        b.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
+        return b
+
+    plus, minus = residual_at(h), residual_at(-h)
+    residual_at(0.0)
+    A = fem_petsc.assemble_matrix(model.jacobian)
+    A.assemble()
+    jd = A.createVecLeft()
+    A.mult(du.x.petsc_vec, jd)
+    fd = plus.copy()
+    fd.axpy(-1.0, minus)
+    fd.scale(1.0 / (2 * h))
+    fd.axpy(-1.0, jd)
+    return fd.norm() / jd.norm()
+
+
+@pytest.mark.parametrize("kin", KINEMATICS)
+@pytest.mark.parametrize("law", LAWS)
+@pytest.mark.parametrize("rule", RULES)
+@pytest.mark.parametrize("pressure", COUPLINGS)
+def test_every_combination_is_built_or_refused_in_one_line(kin, law, rule, pressure) -> None:
+    parts = {
+        "kinematics": KINEMATICS[kin](),
+        "friction_law": LAWS[law](RULES[rule]()),
+        "coupling": COUPLINGS[pressure](),
+    }
+    reason = refusal(*parts.values())
+    cfg = case("paper-slip", **{"plate.nx": 4, "plate.ny": 2})
+    plate = plate_of(cfg)
+    if reason is not None:
+        assert "\n" not in reason and reason.startswith("contact.")
+        with pytest.raises(config.InputError, match=reason.split(":")[0]):
+            TwoLayerModel(plate, cfg, **parts)
+        return
+    model = TwoLayerModel(plate, cfg, **parts)
+    extras = (law == "exact") + (pressure == "coupled")
+    assert model.V.num_sub_spaces == 2 + extras
+    assert model.potential == (law != "exact" and pressure == "outer")
+    assert model.P.element.basix_element.degree == (1 if rule == "vertex" else 0)
+    assert _directional_derivative_error(model) < 1e-6
+
+
+def test_exact_friction_with_coupled_pressure_is_refused_by_the_model() -> None:
+    """The model refuses what the configuration would, when its parts are given directly."""
+    cfg = case("paper", **{"plate.nx": 2, "plate.ny": 1})
+    with pytest.raises(config.InputError, match="contact.pressure = 'coupled'"):
+        TwoLayerModel(
+            plate_of(cfg),
+            cfg,
+            friction_law=friction.ExactFriction(friction.VertexQuadrature()),
+            coupling=coupling.CoupledPressure(),
+        )
+
+
+def test_forming_model_compiles_its_forms_once(monkeypatch) -> None:
+    """The finite-strain model builds its residual, Jacobian and pressure once (composed)."""
+    from solver import forming
+
+    counts = {"form": 0, "expression": 0}
+    form, expression = fem.form, fem.Expression
+
+    def counted_form(*args, **kwargs):
+        counts["form"] += 1
+        return form(*args, **kwargs)
+
+    def counted_expression(*args, **kwargs):
+        counts["expression"] += 1
+        return expression(*args, **kwargs)
+
+    monkeypatch.setattr(fem, "form", counted_form)
+    monkeypatch.setattr(fem, "Expression", counted_expression)
+    cfg = config.load("bias-extension").with_overrides({"plate.nx": 4, "plate.ny": 2})
+    model = forming.FormingModel(plate_of(cfg), cfg)
+    assert counts == {"form": 2, "expression": 2}  # F, J; p(u) and the slip return
+    assert isinstance(model.kinematics, kinematics.FiniteStrain)
+    assert model.friction_law.name == "incremental"

@@ -12,7 +12,7 @@ from conftest import cli
 from dolfinx.fem import petsc as fem_petsc
 from mpi4py import MPI
 
-from solver import config, simulation
+from solver import config, nonlinear, simulation
 from solver.nonlinear import NewtonSolver, PrimalDualNewtonSolver, SubstitutionSolver
 
 SMALL = {"plate.nx": 12, "plate.ny": 6}
@@ -79,14 +79,14 @@ def test_primal_dual_tangent_limits(amplitude):
     rng = np.random.default_rng(MPI.COMM_WORLD.rank)
     model.u.x.array[:] = amplitude * (1.0 + rng.random(model.u.x.array.size))
     model.u.x.scatter_forward()
-    pd = model.primal_dual()
+    pd = nonlinear.primal_dual(model)
     pd.update(first=True)  # λ = μ p ∂ρ_ε(ū): Newton
     newton = _matrix(model.jacobian, model.bcs)
     primal_dual = _matrix(pd.jacobian, model.bcs)
     primal_dual.axpy(-1.0, newton)
     assert primal_dual.norm() <= 1e-12 * newton.norm()
     pd.lam.x.array[:] = 0.0  # λ = 0: the lagged operator
-    lagged = _matrix(model.substitution_jacobian(), model.bcs)
+    lagged = _matrix(nonlinear.substitution_jacobian(model), model.bcs)
     primal_dual = _matrix(pd.jacobian, model.bcs)
     primal_dual.axpy(-1.0, lagged)
     assert primal_dual.norm() <= 1e-12 * lagged.norm()

@@ -58,7 +58,7 @@ def test_coulomb_law_holds(case: str, overrides: dict) -> None:
         # stick rows of the semismooth Newton read r ū_i w_i = residual: ū = 0 to solver tol
         model = sim.model
         n = model.P.dofmap.index_map.size_local
-        w_min = MPI.COMM_WORLD.allreduce(model._lumped_mass.array[:n].min(), op=MPI.MIN)
+        w_min = MPI.COMM_WORLD.allreduce(model.pressure_projection.mass.array[:n].min(), op=MPI.MIN)
         bound = sim.summary["history"][-1]["residual"] / (model.augmentation.value * w_min)
         assert c["max_stick_slip"] <= bound
     else:
