@@ -3,10 +3,10 @@
 The blank is the flat plate Ω ⊂ R² of the core, centred on the punch axis; each layer's
 displacement u^α is a 3-vector field on it.  This is a third kinematics for the same model:
 
-* **Membrane.**  F^α = [I₂; 0] + ∇u^α (3 × 2), E = ½(FᵀF − I₂) (:func:`forming.green_lagrange`),
-  the rotated orthotropic law of the layers (:func:`forming.svk_energy_density`), the pressure
+* **Membrane.**  F^α = [I₂; 0] + ∇u^α (3 × 2), E = ½(FᵀF − I₂) (:func:`kinematics.green_lagrange`),
+  the rotated orthotropic law of the layers (:func:`kinematics.svk_energy_density`), the pressure
   p = η/2 (λ¹ + λ²) with the complete stretch λ^α = |F^α a_α| (eqs. 10–11,
-  :func:`forming.finite_contact_pressure`), frozen inside Newton and updated by the outer loop of
+  :func:`kinematics.finite_contact_pressure`), frozen inside Newton and updated by the outer loop of
   §5.2 at every load step.
 * **Interlayer friction** on ū = u¹ − u² ∈ R³, with the spring–slider of :mod:`solver.forming`
   (ρ_ε of eq. 21 on ū − ū_p, ū_p the irreversible slip at the quadrature points).  Both layers
@@ -46,23 +46,17 @@ import math
 import time
 from typing import Any
 
-import basix.ufl
 import numpy as np
 import ufl
 from dolfinx import default_scalar_type, fem, io
 from mpi4py import MPI
 
 from . import fishnet, forming, materials, meshing, outputs
-from .config import Config, InputError, layer_of
+from .config import Config, InputError
+from .kinematics import Membrane, fibre_image, green_lagrange
+from .loading import LoadFactor
 from .meshing import Plate
-from .model import (
-    QUADRATURE,
-    Parameters,
-    fibre_image,
-    rho_eps,
-    rho_eps_gradient,
-    shear_angle,
-)
+from .model import QUADRATURE, TwoLayerModel, coupling_from_config, rho_eps_gradient
 from .nonlinear import ConvergenceError
 
 WRINKLE_STRAIN = -1e-4  # a fibre Green strain below this counts as compression
@@ -126,74 +120,59 @@ def hinge_bending(u, *, D, h, facet_normal) -> ufl.core.expr.Expr:
 # --- the model -----------------------------------------------------------------------------------
 
 
-class DrapingModel:
-    """Spaces, unknowns, tools and forms of the blank formed in space (see the module doc).
+class DrapingModel(TwoLayerModel):
+    """Spaces, unknowns, tools and forms of the blank formed in space (see the module doc): the
+    two-layer model composed of :class:`kinematics.Membrane` (u^α ∈ R³), the incremental
+    friction and the load factor, with the tools, the layer gap and the stabilisation added.
 
     It has what :func:`solver.forming.solve` and :func:`solver.nonlinear.outer_loop` need:
     ``u``, ``u_old``, ``u_older``, ``p``, ``bcs``, ``residual``, ``jacobian``, ``set_load``,
     ``lift_boundary_values``, ``update_pressure`` and ``accept_step``.
     """
 
+    BLOCKED_LAYOUT = False
     proportional = True  # the predictor extrapolates the last increment
 
     def __init__(self, plate: Plate, cfg: Config) -> None:
-        self.plate, self.cfg = plate, cfg
-        mesh = plate.mesh
-        self.mesh = mesh
-        cell = mesh.topology.cell_name()
-        vec = basix.ufl.element("Lagrange", cell, 1, shape=(3,))
-        self.V = fem.functionspace(mesh, basix.ufl.mixed_element([vec, vec]))
-        self.W = fem.functionspace(mesh, vec)
-        self.Q = fem.functionspace(mesh, ("DG", 0))
-        self.P = self.Q
-        self.N = fem.functionspace(mesh, ("Lagrange", 1))
-        c = lambda value: fem.Constant(mesh, default_scalar_type(value))  # noqa: E731
-        layers = (layer_of(cfg.data, 1), layer_of(cfg.data, 2))
-        self.layers = layers
-        self.params = prm = Parameters(
-            mu=c(cfg["contact"]["mu"]),
-            eta=c(cfg["contact"]["eta"]),
-            eps=c(cfg["contact"]["eps"]),
-            theta=c(math.radians(cfg["material"]["theta"])),
-            thickness=c(cfg["material"]["thickness"]),
-            kappa=tuple(c(layer.knockdown) for layer in layers),
-            S=tuple(
-                fem.Constant(
-                    mesh, np.asarray(materials.compliance(layer), dtype=default_scalar_type)
-                )
-                for layer in layers
-            ),
-        )
         dcfg = cfg["draping"]
         self.dcfg = dcfg
         self.tools_on = dcfg["stroke"] > 0
-        self.R = materials.rotation(prm.theta)
-        self.u = fem.Function(self.V, name="u")
+        self.last_viscous = 0.0
+        super().__init__(
+            plate,
+            cfg,
+            kinematics=Membrane(),
+            friction_law=forming.forming_friction(cfg),
+            coupling=coupling_from_config(cfg),
+            supports=LoadFactor(components=3),
+        )
+        law = self.friction_law
+        self.Lq, self.slip_plastic = law.Lq, law.slip_plastic
+        self.slip_trial, self.plastic_update = law.slip_trial, law.plastic_update
+        self.g, self.g_final = self.supports.g, self.supports.g_final
+        self._viscous_form = fem.form(self.viscous)
+
+    # --- the terms the plane model does not have -------------------------------------------------
+
+    def applied_work(self) -> None:
+        """None: the blank is loaded by the tools only."""
+        return None
+
+    def extra_energy(self) -> ufl.Form:
+        """The layer gap, the hinge stabilisation, the viscous term, the tools' penalty and the
+        holder's work; sets up the tools (their motion needs u at the last accepted step)."""
+        mesh = self.mesh
+        c = lambda value: fem.Constant(mesh, default_scalar_type(value))  # noqa: E731
+        dcfg = self.dcfg
         self.u_old = fem.Function(self.V, name="u at the last accepted step")
         self.u_older = fem.Function(self.V)
-        self.p = fem.Function(self.P, name="p")
-        self.p.x.array[:] = cfg["contact"]["eta"]
-        self.u1, self.u2 = ufl.split(self.u)
         u1_old, u2_old = ufl.split(self.u_old)
-        self.slip = self.u1 - self.u2
         self.slip_increment = self.slip - (u1_old - u2_old)
-        self.dx = ufl.Measure("dx", domain=mesh, metadata=QUADRATURE)
         self.dS = ufl.Measure("dS", domain=mesh, metadata=QUADRATURE)
-
-        points = basix.ufl.quadrature_element(
-            cell, value_shape=(3,), degree=QUADRATURE["quadrature_degree"]
-        )
-        self.Lq = fem.functionspace(mesh, points)
-        self.slip_plastic = fem.Function(self.Lq, name="irreversible slip")
-        self.slip_trial = self.slip - self.slip_plastic
-        self.plastic_update = fem.Expression(
-            self.slip_plastic + forming.slip_return(self.slip_trial, prm.eps),
-            self.Lq.element.interpolation_points(),
-        )
 
         # the reference configuration in space, origin on the punch axis
         X = ufl.SpatialCoordinate(mesh)
-        pl = cfg["plate"]
+        pl = self.cfg["plate"]
         self.centre = (0.5 * pl["length"], 0.5 * pl["width"])
         self.X3 = ufl.as_vector([X[0] - self.centre[0], X[1] - self.centre[1], 0.0])
         self.mean = 0.5 * (self.u1 + self.u2)
@@ -207,16 +186,7 @@ class DrapingModel:
         self.D = c(dcfg["bending"])
         self.c_visc = c(dcfg["viscosity"])
         self.u_ref = fem.Function(self.V, name="u at the last outer iteration")
-        self.last_viscous = 0.0
 
-        self.elastic = sum(
-            forming.svk_energy_density(
-                ui, S=prm.S[a], kappa=prm.kappa[a], R=self.R, thickness=prm.thickness
-            )
-            * self.dx
-            for a, ui in enumerate((self.u1, self.u2))
-        )
-        self.friction = prm.mu * self.p * rho_eps(self.slip_trial, prm.eps) * self.dx
         n_mean = surface_normal(self.mean)
         self.layer_gap = 0.5 * self.k * ufl.dot(self.slip, n_mean) ** 2 * self.dx
         h = ufl.CellDiameter(mesh)
@@ -231,7 +201,6 @@ class DrapingModel:
             * (ufl.dot(self.u1 - r1, self.u1 - r1) + ufl.dot(self.u2 - r2, self.u2 - r2))
             * self.dx
         )
-        self._viscous_form = fem.form(self.viscous)
         self.tools = self._tools() if self.tools_on else []
         zero = fem.Constant(mesh, default_scalar_type(0.0))
         contact = zero * ufl.dot(self.u1, self.u1) * self.dx
@@ -242,34 +211,15 @@ class DrapingModel:
         self.holder_work = zero * self.dx
         if self.tools_on and dcfg["holder"] == "force":  # pushes the blank onto the die
             self.holder_work = self.holder_pressure * self.holder_region * self.x[2] * self.dx
-        self.energy = (
-            self.elastic
-            + self.friction
-            + self.layer_gap
-            + self.stabilisation
-            + self.viscous
-            + self.contact
-            - self.holder_work
-        )
+        return self.layer_gap + self.stabilisation + self.viscous + self.contact - self.holder_work
 
-        v = ufl.TestFunction(self.V)
-        du = ufl.TrialFunction(self.V)
+    def complete_residual(self, residual: ufl.Form, v) -> ufl.Form:
+        """+ the tools' friction on the mean surface (a force that derives from no energy)."""
         v1, v2 = ufl.split(v)
         self.dx_mean = 0.5 * (v1 + v2)
-        residual = ufl.derivative(self.energy, self.u, v)
         for tool in self.tools:
             residual = residual + ufl.dot(self._tool_friction(tool), self.dx_mean) * self.dx
-        self.residual_ufl = residual
-        self.jacobian_ufl = ufl.derivative(residual, self.u, du)
-        self.residual = fem.form(self.residual_ufl)
-        self.jacobian = fem.form(self.jacobian_ufl)
-
-        self.pressure_ufl = forming.finite_contact_pressure(self.u1, self.u2, eta=prm.eta, R=self.R)
-        self.pressure_expr = fem.Expression(
-            self.pressure_ufl, self.P.element.interpolation_points()
-        )
-        self.shear_ufl = shear_angle(self.u1, self.u2, R=self.R)
-        self.bcs = self._dirichlet()
+        return residual
 
     # --- tools ---------------------------------------------------------------------------------
 
@@ -361,52 +311,26 @@ class DrapingModel:
 
     # --- boundary values and steps ---------------------------------------------------------------
 
-    def _dirichlet(self) -> list[fem.DirichletBC]:
-        """loading.dirichlet on the in-plane components, with z = 0 on the same facets."""
-        self.g = fem.Function(self.V, name="boundary values")
-        self.g_final = fem.Function(self.V)
-        fdim = self.mesh.topology.dim - 1
-        constrained = [np.zeros(0, dtype=np.int32)]
-        for item in self.cfg["loading"]["dirichlet"]:
-            facets = self.plate.facets(item["boundary"])
-            for layer in item["layers"]:
-                for comp, value in enumerate([*item["value"], 0.0]):
-                    if value is None:
-                        continue
-                    sub = self.V.sub(layer - 1).sub(comp)
-                    dofs = fem.locate_dofs_topological(sub, fdim, facets)
-                    self.g_final.x.array[dofs] = value
-                    constrained.append(dofs)
-        dofs = np.unique(np.concatenate(constrained)).astype(np.int32)
-        if self.mesh.comm.allreduce(len(dofs), MPI.SUM) == 0:
-            return []
-        return [fem.dirichletbc(self.g, dofs)]
-
     def set_load(self, t: float) -> None:
         """The punch at stroke t s_max, the boundary values at t times their final values."""
         self.stroke.value = t * self.dcfg["stroke"]
-        self.g.x.array[:] = t * self.g_final.x.array
-        self.g.x.scatter_forward()
+        self.supports.set(t)
 
     def lift_boundary_values(self) -> None:
         """The boundary values into u, and u as the viscous term's reference (a solve's start)."""
-        for bc in self.bcs:
-            bc.set(self.u.x.array)
-        self.u.x.scatter_forward()
+        super().lift_boundary_values()
         self.u_ref.x.array[:] = self.u.x.array
 
     def update_pressure(self, target: fem.Function) -> None:
         """target ← p(u) (eqs. 10–11), in DG0; the viscous term's reference moves to u, so that
         the term vanishes as the outer iterations converge (its last value is kept)."""
-        target.interpolate(self.pressure_expr)
-        target.x.scatter_forward()
+        super().update_pressure(target)
         local = fem.assemble_scalar(self._viscous_form)
         self.last_viscous = float(self.mesh.comm.allreduce(local, op=MPI.SUM))
         self.u_ref.x.array[:] = self.u.x.array
 
     def accept_step(self) -> None:
-        self.slip_plastic.interpolate(self.plastic_update)
-        self.slip_plastic.x.scatter_forward()
+        self.friction_law.accept()
         self.u_older.x.array[:] = self.u_old.x.array
         self.u_old.x.array[:] = self.u.x.array
         self.stroke_old.value = float(self.stroke.value)
@@ -415,8 +339,8 @@ class DrapingModel:
 
     def fibre_strains(self) -> tuple[ufl.core.expr.Expr, ufl.core.expr.Expr]:
         """E'₁₁ of layer 1 and E'₂₂ of layer 2: each layer's strain along its own yarns."""
-        e1 = materials.fibre_strain(forming.green_lagrange(self.u1), self.R)
-        e2 = materials.fibre_strain(forming.green_lagrange(self.u2), self.R)
+        e1 = materials.fibre_strain(green_lagrange(self.u1), self.R)
+        e2 = materials.fibre_strain(green_lagrange(self.u2), self.R)
         return e1[0, 0], e2[1, 1]
 
     def output_fields(self) -> list[fem.Function]:

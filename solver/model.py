@@ -208,7 +208,8 @@ class TwoLayerModel:
             self.V = fem.functionspace(mesh, basix.ufl.mixed_element([vec, vec, *extra]))
         self.W = fem.functionspace(mesh, vec)  # one layer's displacement, for output
         self.Q = fem.functionspace(mesh, ("DG", 0))  # cell values
-        self.P = fem.functionspace(mesh, p_elem)  # the pressure: Q, or P1 at the vertices
+        # the pressure: Q with the Gauss rule, P1 with the vertex rule
+        self.P = self.Q if quadrature.name == "gauss" else fem.functionspace(mesh, p_elem)
         self.N = fem.functionspace(mesh, ("Lagrange", 1))  # nodal scalars
 
         self.layers = (layer_of(cfg.data, 1), layer_of(cfg.data, 2))
@@ -239,16 +240,21 @@ class TwoLayerModel:
             for a, ui in enumerate((self.u1, self.u2))
         )
         self.friction = law.energy(self)
-        self.external = self.loading.work(self)
         self.bcs = self._dirichlet()  # before the energy: a load factor scales the work
-        self.energy = self.elastic + self.friction - self.supports.external(self.external)
+        energy = self.elastic + self.friction
+        extra = self.extra_energy()
+        if extra is not None:
+            energy = energy + extra
+        work = self.applied_work()
+        self.energy = energy if work is None else energy - work
 
         v = ufl.TestFunction(self.V)
         du = ufl.TrialFunction(self.V)
         if self.potential:
-            self.residual_ufl = ufl.derivative(self.energy, self.u, v)
+            residual = ufl.derivative(self.energy, self.u, v)
         else:
-            self.residual_ufl = self._nonpotential_residual(v)
+            residual = self._nonpotential_residual(v)
+        self.residual_ufl = self.complete_residual(residual, v)
         self.jacobian_ufl = ufl.derivative(self.residual_ufl, self.u, du)
         self.residual = fem.form(self.residual_ufl)
         self.jacobian = fem.form(self.jacobian_ufl)
@@ -291,6 +297,22 @@ class TwoLayerModel:
     def augmentation(self) -> fem.Constant:
         """r of the Alart–Curnier function (exact friction only)."""
         return self.friction_law.augmentation
+
+    # --- what a model with more terms adds (draping: the tools) ------------------------------
+
+    def applied_work(self) -> ufl.Form | None:
+        """The work of the applied loads as the energy takes it (None: no applied loads):
+        body forces and tractions, scaled by the load factor if there is one."""
+        self.external = self.loading.work(self)
+        return self.supports.external(self.external)
+
+    def extra_energy(self) -> ufl.Form | None:
+        """Energy terms beyond elasticity, friction and the applied work (None: none)."""
+        return None
+
+    def complete_residual(self, residual: ufl.Form, v) -> ufl.Form:
+        """The residual with forces that derive from no energy added (none here)."""
+        return residual
 
     # ------------------------------------------------------------------------------------------
 

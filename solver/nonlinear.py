@@ -307,9 +307,8 @@ class PrimalDualNewtonSolver(NewtonSolver):
     The friction force λ (at the quadrature points) is an iterate of its own: before each
     Jacobian it is linearised from the previous iterate and projected onto |λ| ≤ μp, and the
     Jacobian (:func:`primal_dual`) uses it in :func:`friction.dual_friction_tangent`.  Primal
-    Newton (λ = μp ū/|ū|) needs 45 steps on paper-slip 34×19 and fails at 136×76: its tangent
-    has no stiffness along the slip direction, and the bt line search then takes tiny steps;
-    this method needs 10 + 2 and 13 + 3.
+    Newton (λ = μp ū/|ū|) has a tangent with no stiffness along the slip direction, and the bt
+    line search then takes tiny steps (docs/performance.md compares the step counts).
     The residual, its tolerance and so the answer are those of Newton.
     """
 

@@ -409,7 +409,11 @@ def test_reactions_balance(name: str, overrides: dict) -> None:
 
 # --- the composition: every combination is built or refused in one line -------------------------
 
-KINEMATICS = {"small": kinematics.SmallStrain, "finite": kinematics.FiniteStrain}
+KINEMATICS = {
+    "small": kinematics.SmallStrain,
+    "finite": kinematics.FiniteStrain,
+    "membrane": kinematics.Membrane,
+}
 LAWS = {
     "regularised": friction.RegularisedFriction,
     "incremental": friction.IncrementalFriction,
@@ -419,9 +423,11 @@ RULES = {"gauss": friction.GaussQuadrature, "vertex": friction.VertexQuadrature}
 COUPLINGS = {"outer": coupling.OuterLoop, "coupled": coupling.CoupledPressure}
 
 
-def _smooth(a: float, b: float):
-    """A smooth field of x (the same on every rank, whatever the partition)."""
-    return lambda x: np.vstack([a * np.sin(x[0] / 97.0 + b), a * np.cos(x[1] / 53.0 - b)])
+def _smooth(a: float, b: float, n: int):
+    """A smooth field of x with n components (the same on every rank, whatever the partition)."""
+    return lambda x: np.vstack(
+        [a * np.sin(x[0] / 97.0 + b), a * np.cos(x[1] / 53.0 - b), a * np.sin(x[1] / 61.0)][:n]
+    )
 
 
 def _directional_derivative_error(model: TwoLayerModel) -> float:
@@ -431,9 +437,10 @@ def _directional_derivative_error(model: TwoLayerModel) -> float:
 
     u0, du = fem.Function(model.V), fem.Function(model.V)
     for i in range(model.V.num_sub_spaces):
-        if model.V.sub(i).num_sub_spaces == 2:  # u¹, u², λ
-            u0.sub(i).interpolate(_smooth(0.3 * (i + 1), 0.1 * i))
-            du.sub(i).interpolate(_smooth(1.0, 0.7 + i))
+        n = model.V.sub(i).num_sub_spaces
+        if n > 0:  # u¹, u², λ
+            u0.sub(i).interpolate(_smooth(0.3 * (i + 1), 0.1 * i, n))
+            du.sub(i).interpolate(_smooth(1.0, 0.7 + i, n))
         else:  # the pressure p: a value near η
             u0.sub(i).interpolate(lambda x: 1.0 + 0.0 * x[0])
             du.sub(i).interpolate(lambda x: np.sin(x[0] / 31.0))
