@@ -164,7 +164,7 @@ def parser() -> argparse.ArgumentParser:
         help=f"run a literate demo of demos/ ({', '.join(demos())})",
         allow_abbrev=False,
     )
-    demo.add_argument("name", help="the demo, e.g. paper_plate")
+    demo.add_argument("name", help=f"the demo: {', '.join(demos())}")
     demo.add_argument("--np", type=_positive_int, default=1, help="MPI ranks (runs mpirun)")
     demo.add_argument("--out", help="output folder (default results/demos/NAME)")
 
@@ -776,10 +776,6 @@ def shipped(folder: str) -> Path:
     return ROOT / folder if checkout() else Path(__file__).resolve().parent / folder
 
 
-# demos that import the tests' exact solutions, which only a checkout has
-CHECKOUT_DEMOS = ("verification",)
-
-
 def demos() -> list[str]:
     """The demo names: demos/NAME.py."""
     return sorted(p.stem for p in shipped("demos").glob("*.py") if not p.stem.startswith("_"))
@@ -789,8 +785,6 @@ def cmd_demo(args: argparse.Namespace) -> int:
     """python3 demos/NAME.py [--out DIR], under mpirun -n N when --np N > 1."""
     if args.name not in demos():
         return _fail(f"unknown demo {args.name!r}; demos: {', '.join(demos())}", EXIT_INPUT)
-    if args.name in CHECKOUT_DEMOS and checkout() is None:
-        return _fail(f"demo {args.name} needs a git checkout (it uses tests/)", EXIT_INPUT)
     cmd = [sys.executable, str(shipped("demos") / f"{args.name}.py")]
     if args.out:
         cmd += ["--out", args.out]

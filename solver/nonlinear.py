@@ -223,10 +223,11 @@ class PrimalDualNewtonSolver(NewtonSolver):
 
     The friction force λ (at the quadrature points) is an iterate of its own: before each
     Jacobian it is linearised from the previous iterate and projected onto |λ| ≤ μp, and the
-    Jacobian uses it in :func:`model.dual_friction_tangent`.  Primal Newton (λ = μp ū/|ū|) needs
-    45 steps on paper-slip 34×19 and fails at 136×76: its tangent has no stiffness along the slip
-    direction, and the bt line search then takes tiny steps; this method needs 10 + 2 and 13 + 3.
-    The residual, its tolerance and so the answer are those of Newton.
+    Jacobian uses it in :func:`model.dual_friction_tangent`.  Primal Newton (λ = μp ū/|ū|) has
+    no stiffness along the slip direction where a point has just started to slide, so its bt line
+    search takes tiny steps there; the primal–dual tangent keeps that stiffness (the step counts
+    of both are in benchmarks/README.md).  The residual, its tolerance and so the answer are
+    those of Newton.
     """
 
     # The Jacobian is symmetric positive definite: MUMPS Cholesky (half LU's work), and CG

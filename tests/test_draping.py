@@ -21,19 +21,6 @@ from mpi4py import MPI
 from solver import config, draping, forming, meshing
 
 
-def _plate(cfg, comm):
-    p = cfg["plate"]
-    return meshing.build(
-        length=p["length"],
-        width=p["width"],
-        nx=p["nx"],
-        ny=p["ny"],
-        cell=p["cell"],
-        comm=comm,
-        shared_facet=True,
-    )
-
-
 def _component(model, expr, comm) -> np.ndarray:
     """A scalar UFL expression at the owned nodes of a P1 space of ``model``."""
     V = fem.functionspace(model.mesh, ("Lagrange", 1))
@@ -61,7 +48,7 @@ def test_flat_limit_equals_in_plane_forming(comm):
             ],
         }
     )
-    plate = _plate(cfg, comm)
+    plate = meshing.from_config(cfg["plate"], comm=comm)
     flat = forming.FormingModel(plate, cfg)
     a = forming.solve(flat, log=_quiet)
     space = draping.DrapingModel(plate, cfg)
@@ -92,7 +79,7 @@ def test_rigid_motion_is_stress_and_slip_free(comm):
     slip, the natural pressure η; the residual of the forces vanishes."""
     cfg = _hemisphere(**{"draping.stroke": 0.0})
     cfg = cfg.with_overrides({"loading.dirichlet": []})
-    model = draping.DrapingModel(_plate(cfg, comm), cfg)
+    model = draping.DrapingModel(meshing.from_config(cfg["plate"], comm=comm), cfg)
     axis = np.array([1.0, 2.0, 2.0]) / 3.0
     angle = math.radians(70.0)
     K = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])

@@ -21,19 +21,6 @@ from solver import config, forming, meshing, simulation
 from solver.model import elastic_energy_density
 
 
-def _plate(cfg, comm):
-    p = cfg["plate"]
-    return meshing.build(
-        length=p["length"],
-        width=p["width"],
-        nx=p["nx"],
-        ny=p["ny"],
-        cell=p["cell"],
-        mesh_file="",
-        comm=comm,
-    )
-
-
 def _norm(comm, x: np.ndarray) -> float:
     return math.sqrt(comm.allreduce(float(x @ x), op=MPI.SUM))
 
@@ -58,7 +45,7 @@ def test_small_load_equals_linear_model(comm, theta):
     cfg0 = config.load("paper").with_overrides(
         {"plate.nx": 12, "plate.ny": 6, "material.theta": theta, "solver.outer_tol": 1e-10}
     )
-    plate = _plate(cfg0, comm)
+    plate = meshing.from_config(cfg0["plate"], comm=comm)
     differences = []
     for d in (8.0, 4.0):
         cfg = cfg0.with_overrides(
@@ -212,7 +199,7 @@ def test_load_step_convergence(comm):
     """With sliding layers the answer depends on the path: as the load steps halve, the final
     displacements approach those of 64 steps, and the force-displacement curve does not move."""
     cfg = _bias(**{"plate.nx": 12, "plate.ny": 6, "solver.atol_factor": 1e-10})
-    plate = _plate(cfg, comm)
+    plate = meshing.from_config(cfg["plate"], comm=comm)
     runs = {}
     for steps in (8, 16, 32, 64):
         model = forming.build_model(cfg.with_overrides({"forming.steps": steps}), plate=plate)

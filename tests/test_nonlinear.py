@@ -1,6 +1,6 @@
-"""The inner solvers (solver/nonlinear.py) and the benchmark: primal-dual Newton and the paper's successive
-substitution (eq. 25) give plain Newton's answer; the primal-dual tangent is Newton's where
-λ = μp ū/|ū| and the substitution operator where λ = 0; ``bench --quick`` writes its JSON."""
+"""The inner solvers (solver/nonlinear.py) and the benchmark: primal-dual Newton and the paper's
+successive substitution (eq. 25) give plain Newton's answer; the primal-dual tangent is Newton's
+where λ = μp ū/|ū| and the substitution operator where λ = 0; ``bench --quick`` writes its JSON."""
 
 from __future__ import annotations
 
