@@ -38,6 +38,7 @@ from . import convergence, meshing, outputs, simulation
 from .config import Config, InputError
 from .meshing import Plate
 from .model import TwoLayerModel
+from .transfer import carry_state
 
 DEFAULT_TOL = 0.05  # relative estimate at which the refinement stops
 DEFAULT_MAX_DOFS = 200_000
@@ -57,6 +58,8 @@ def prepare(
         raise InputError("--adapt refines the generated plate; it cannot start from a mesh file")
     if cfg["forming"]["steps"] > 0:
         raise InputError("--adapt solves the static problem; forming.steps must be 0")
+    if cfg["solver"]["grid_sequence"]:
+        raise InputError("--adapt starts each mesh from the previous one; drop --grid-sequence")
     contact = cfg["contact"]
     if contact["friction"] != "regularised" or contact["pressure"] != "outer":
         raise InputError(
@@ -167,26 +170,6 @@ def refine(plate: Plate, cells: np.ndarray) -> Plate:
     fine.topology.create_connectivity(tdim - 1, tdim)
     tags = dmesh.transfer_meshtag(plate.facet_tags, fine, parent_cell, parent_facet)
     return Plate(mesh=fine, facet_tags=tags, tags=plate.tags)
-
-
-def carry_state(old: TwoLayerModel):
-    """The initial guess on a new mesh: u interpolated between the non-matching meshes, and
-    p = p(u) of that u (the pressure update of §5.2), returned as ``initial(model)``."""
-    layers = [old.layer_displacement(a, f"u{a}") for a in (1, 2)]
-
-    def initial(model: TwoLayerModel) -> None:
-        mesh = model.mesh
-        cells = np.arange(mesh.topology.index_map(mesh.topology.dim).size_local, dtype=np.int32)
-        data = fem.create_interpolation_data(model.W, old.W, cells, padding=1e-10)
-        for a, source in enumerate(layers):
-            target = fem.Function(model.W)
-            target.interpolate_nonmatching(source, cells, data)
-            target.x.scatter_forward()
-            model.u.sub(a).interpolate(target)
-        model.u.x.scatter_forward()
-        model.update_pressure(model.p)
-
-    return initial
 
 
 # --- the adaptive loop ----------------------------------------------------------------------

@@ -70,6 +70,16 @@ def _positive_int(text: str) -> int:
     return value
 
 
+def _nonnegative_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"{text!r} must be >= 0")
+    return value
+
+
 def _float(text: str) -> float:
     try:
         return float(text)
@@ -143,6 +153,13 @@ def parser() -> argparse.ArgumentParser:
         choices=["auto", "primal-dual", "newton", "substitution"],
         help="the solver of the reduced problem (solver.inner; default auto: primal-dual Newton "
         "where it applies); substitution is the paper's eq. (25)",
+    )
+    run.add_argument(
+        "--grid-sequence",
+        type=_nonnegative_int,
+        metavar="N",
+        help="nested iteration: solve on N coarser meshes first, each starting the next "
+        "(solver.grid_sequence; static runs)",
     )
 
     figures = sub.add_parser(
@@ -480,6 +497,7 @@ CASE_FLAGS = (
     ("pressure", "contact.pressure"),
     ("steps", "forming.steps"),
     ("inner", "solver.inner"),
+    ("grid_sequence", "solver.grid_sequence"),
 )
 
 

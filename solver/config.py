@@ -88,6 +88,8 @@ SCHEMA: dict[str, Any] = {
         # the linear solver inside Newton: "direct" (MUMPS), "iterative" (CG + GAMG on the
         # blocked layout), "auto" (by size); see solver/linear.py
         "linear": ("str", "direct", ("direct", "iterative", "auto")),
+        # nested iteration: first solve on this many coarser meshes (solver/sequencing.py)
+        "grid_sequence": ("int", 0, ">= 0"),
         "petsc": ("table", {}, None),
     },
     "output": {

@@ -19,7 +19,7 @@ from typing import Any
 
 from mpi4py import MPI
 
-from . import linear, meshing, outputs, provenance
+from . import linear, meshing, outputs, provenance, sequencing
 from .config import Config, InputError
 from .model import TwoLayerModel, refuse_rigid_motions
 from .nonlinear import (
@@ -86,6 +86,7 @@ def run(
     figures into ``out`` (an :class:`outputs.OutputDir`) if given, and continues from the
     checkpoint in the folder ``restart`` if given.  ``initial(model)``, if given, sets the
     initial guess (u, p) before the solve (adaptivity carries a coarser solution so)."""
+    levels = sequencing.check(cfg)  # nested iteration: refused here for what it cannot serve
     if cfg["draping"]["stroke"] > 0:  # the blank formed in space over a punch
         from . import draping
 
@@ -107,9 +108,23 @@ def run(
         return sim
     if restart is not None:
         raise InputError("--restart continues a forming run (forming.steps >= 1) only")
-    t0 = time.perf_counter()
     log = _log(comm, quiet)
     model_options = model_options or {}
+    coarse: list[dict[str, Any]] = []
+    t_coarse = time.perf_counter()
+    if levels:
+        given = [n for n, v in (("plate", plate), ("body_forces", body_forces)) if v is not None]
+        if given or initial is not None:
+            what = ", ".join(given) or "initial"
+            raise InputError(
+                f"solver.grid_sequence: nested iteration makes its own meshes ({what})"
+            )
+        solve = functools.partial(
+            run, comm=comm, petsc_options=petsc_options, quiet=True, model_options=model_options
+        )
+        initial, coarse = sequencing.initial_guess(cfg, solve=solve, log=log)
+    coarse_s = time.perf_counter() - t_coarse
+    t0 = time.perf_counter()
     model = build_model(cfg, comm=comm, body_forces=body_forces, plate=plate, **model_options)
     refuse_rigid_motions(model)
     if initial is not None:
@@ -215,6 +230,12 @@ def run(
         "inner_solver": inner_name,
         "peak_memory_mb": linear.peak_memory_mb(comm),
     }
+    if levels:  # the coarse solves are part of what the user waited for
+        sim.summary["wall_time_s"] += comm.allreduce(coarse_s, op=MPI.MAX)
+        sim.summary["grid_sequence"] = {
+            "levels": coarse,
+            "coarse_s": comm.allreduce(coarse_s, op=MPI.MAX),
+        }
     sim.summary = provenance.stamp(sim.summary, comm=comm)
     return sim
 

@@ -1,0 +1,87 @@
+"""Nested iteration (solver/sequencing.py) and the state carried between meshes
+(solver/transfer.py): the same answer as a cold start, fewer Newton steps on the fine mesh,
+refusals in one line, and 2 ranks equal to 1."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from conftest import cli
+from mpi4py import MPI
+
+from solver import config, sequencing, simulation
+from solver.config import InputError
+
+COMM = MPI.COMM_WORLD
+
+
+def test_coarse_sizes_halve_and_round_up() -> None:
+    assert sequencing.coarse_sizes(34, 19, 2) == [(9, 5), (17, 10)]
+    assert sequencing.coarse_sizes(8, 8, 0) == []
+
+
+@pytest.fixture(scope="module")
+def slip_runs() -> tuple[simulation.Simulation, simulation.Simulation]:
+    """paper-slip on 68 × 38 from zero, and nested from 34 × 19 and 17 × 10."""
+    cfg = config.load("paper-slip").with_overrides({"plate.nx": 68, "plate.ny": 38})
+    cold = simulation.run(cfg, comm=COMM, quiet=True)
+    nested = simulation.run(cfg.with_overrides({"solver.grid_sequence": 2}), comm=COMM, quiet=True)
+    return cold, nested
+
+
+def test_nested_iteration_gives_the_cold_start_answer(slip_runs) -> None:
+    cold, nested = slip_runs
+    a, b = cold.summary, nested.summary
+    # Both are the answer of the pressure loop, which stops at ‖Δp‖/‖p‖ < solver.outer_tol
+    # (1e-5): from another start it stops at another p within that tolerance, and the friction
+    # terms (∝ p) move with it; Rx, set mostly by the elastic layers, moves much less.
+    tol = config.load("paper-slip")["solver"]["outer_tol"]
+    assert b["reaction_right"]["x"] == pytest.approx(a["reaction_right"]["x"], rel=tol / 10)
+    assert b["friction_dissipation"] == pytest.approx(a["friction_dissipation"], rel=tol)
+    assert b["max_slip"] == pytest.approx(a["max_slip"], rel=tol)
+    assert b["slip_area_fraction"] == pytest.approx(a["slip_area_fraction"], abs=1e-3)
+    np.testing.assert_allclose(
+        nested.model.u.x.array, cold.model.u.x.array, atol=tol * np.abs(cold.model.u.x.array).max()
+    )
+
+
+def test_nested_iteration_needs_fewer_fine_newton_steps(slip_runs) -> None:
+    cold, nested = slip_runs
+    assert sum(nested.summary["newton_iterations"]) < sum(cold.summary["newton_iterations"])
+    levels = nested.summary["grid_sequence"]["levels"]
+    assert [(r["nx"], r["ny"]) for r in levels] == [(17, 10), (34, 19)]
+    assert nested.summary["wall_time_s"] >= nested.summary["grid_sequence"]["coarse_s"]
+
+
+@pytest.mark.parametrize(
+    ("overrides", "match"),
+    [
+        ({"forming.steps": 2}, "static runs"),
+        ({"plate.nx": 6, "plate.ny": 3}, "at most 0 level"),
+    ],
+)
+def test_what_nested_iteration_cannot_serve_is_refused(overrides, match) -> None:
+    cfg = config.load("paper").with_overrides({"solver.grid_sequence": 1, **overrides})
+    with pytest.raises(InputError, match=match):
+        simulation.run(cfg, comm=COMM, quiet=True)
+
+
+@pytest.mark.serial_only
+def test_grid_sequence_flag_and_two_ranks(tmp_path) -> None:
+    """--grid-sequence through the command line, serial and on 2 ranks: the same answer."""
+    summaries = []
+    for np_ in (1, 2):
+        out = tmp_path / f"np{np_}"
+        args = ["run", "paper-slip", "--nx", "34", "--ny", "19", "--grid-sequence", "1"]
+        done = cli(*args, "--np", str(np_), "--out", str(out), "--quiet")
+        assert done.returncode == 0, done.stderr
+        summaries.append(json.loads((out / "summary.json").read_text()))
+    one, two = summaries
+    assert one["grid_sequence"]["levels"][0]["nx"] == 17
+    assert two["reaction_right"]["x"] == pytest.approx(one["reaction_right"]["x"], rel=1e-9)
+    assert two["friction_dissipation"] == pytest.approx(one["friction_dissipation"], rel=1e-8)
+    done = cli("run", "paper", "--grid-sequence", "9", "--out", str(tmp_path / "bad"))
+    assert done.returncode == 2 and len(done.stderr.strip().splitlines()) == 1, done.stderr
+    assert "solver.grid_sequence = 9" in done.stderr and not (tmp_path / "bad").exists()
