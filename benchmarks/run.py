@@ -54,12 +54,14 @@ RUNS = {  # name: (case, overrides)
     "slip": ("paper-slip", {}),
     "substitution": ("paper-slip", {"solver.inner": "substitution"}),
 }
+# slip-gs: paper-slip with nested iteration from the paper's 34 x 19 mesh (solver/sequencing.py)
+RUNS["slip-gs"] = ("paper-slip", {})
 ITERATIVE = {"solver.linear": "iterative"}  # CG + GAMG on the blocked layout (solver/linear.py)
 RUNS.update({f"{name}-it": (RUNS[name][0], {**RUNS[name][1], **ITERATIVE}) for name in list(RUNS)})
 DIRECT_RUNS = ("floor", "paper", "slip")
 ITERATIVE_RUNS = ("floor-it", "paper-it", "slip-it")
 # a rough cost of each run relative to the floor's, for the time left (calibrated as it runs)
-COST = {"floor": 1.0, "paper": 1.3, "slip": 20.0, "substitution": 400.0}
+COST = {"floor": 1.0, "paper": 1.3, "slip": 20.0, "slip-gs": 8.0, "substitution": 400.0}
 PER_RANK_EVENTS = (
     "SNESSolve",
     "SNESFunctionEval",
@@ -132,6 +134,8 @@ def child(spec: dict[str, Any]) -> dict[str, Any]:
         _guard_memory()
     PETSc.Log.begin()
     case, overrides = RUNS[spec["run"]]
+    if spec["run"].startswith("slip-gs"):
+        overrides = {**overrides, "solver.grid_sequence": grid_levels(spec["nx"], spec["ny"])}
     cfg = config.load(case).with_overrides(
         {"plate.nx": spec["nx"], "plate.ny": spec["ny"], **overrides}
     )
@@ -181,11 +185,15 @@ def child(spec: dict[str, Any]) -> dict[str, Any]:
         ),
     }
     if summary is not None:
+        # nested iteration: the coarse solves (setup and solve) count as solve time
+        coarse_s = summary.get("grid_sequence", {}).get("coarse_s", 0.0)
         record.update(
             dofs=summary["dofs"],
             inner=summary["inner_solver"],
             setup_s=summary["setup_s"],
-            solve_s=summary["solve_s"],
+            solve_s=summary["solve_s"] + coarse_s,
+            coarse_s=coarse_s,
+            grid_sequence=summary.get("grid_sequence"),
             assembly_s=summary["assembly_s"],
             linear_solver=summary["linear_solver"],
             summary={k: summary[k] for k in SUMMARY_KEYS},
@@ -241,6 +249,11 @@ def run_child(spec: dict[str, Any], ranks: int, timeout: float) -> dict[str, Any
     return {**spec, "ranks": ranks, "error": f"exit {proc.returncode}: {' | '.join(tail)}"}
 
 
+def grid_levels(nx: int, ny: int) -> int:
+    """The nested-iteration levels whose coarsest mesh is about the paper's 34 x 19."""
+    return max(0, int(math.floor(math.log2(min(nx / 34, ny / 19) + 1e-12))))
+
+
 def targets(results: list[dict[str, Any]]) -> dict[str, Any]:
     """The targets of issue 5, from the records of this run."""
     ok = [r for r in results if "error" not in r and r.get("converged")]
@@ -255,6 +268,7 @@ def targets(results: list[dict[str, Any]]) -> dict[str, Any]:
         }
 
     out["slip_over_floor"] = ratio("slip", "floor")
+    out["slip-gs_over_floor"] = ratio("slip-gs", "floor")
     out["paper_over_floor"] = ratio("paper", "floor")
     out["substitution_over_newton"] = {k: 1.0 / v for k, v in ratio("slip", "substitution").items()}
     out["serial_over_2_ranks"] = {}
@@ -288,7 +302,7 @@ def targets(results: list[dict[str, Any]]) -> dict[str, Any]:
             (n0, m0), (n1, m1) = pts[-2], pts[-1]
             out.setdefault("memory_bytes_per_dof", {})[run] = (m1 - m0) * 2**20 / (n1 - n0)
     out["growth_exponent"] = {}
-    for run in ("floor", "paper", "slip", *ITERATIVE_RUNS):
+    for run in ("floor", "paper", "slip", "slip-gs", *ITERATIVE_RUNS):
         pts = sorted(
             (r["dofs"], r["solve_s"])
             for (x, *_), r in by.items()

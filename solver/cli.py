@@ -193,6 +193,13 @@ def parser() -> argparse.ArgumentParser:
     bench.add_argument("--quick", action="store_true", help="the small meshes only (< 2 min)")
     bench.add_argument("--out", help="output folder (default benchmarks/)")
     bench.add_argument("--budget", type=_float, help="seconds after which no run starts")
+    bench.add_argument("--meshes", help="only these meshes, e.g. 34x19,136x76")
+    bench.add_argument("--runs", help="only these runs, e.g. floor,slip,slip-gs")
+    bench.add_argument("--ranks", help="the rank counts, e.g. 1 (default 1,2)")
+    bench.add_argument("--parallel-meshes", help="run on more than 1 rank only these meshes")
+    bench.add_argument(
+        "--linear", choices=["direct", "iterative", "both"], help="the linear solvers to run"
+    )
 
     docs = sub.add_parser(
         "docs",
@@ -829,6 +836,9 @@ def cmd_bench(args: argparse.Namespace) -> int:
         cmd += ["--out", str(Path("results/bench").resolve())]
     if args.budget is not None:
         cmd += ["--budget", str(args.budget)]
+    for flag in ("meshes", "runs", "ranks", "parallel_meshes", "linear"):
+        if getattr(args, flag) is not None:
+            cmd += [f"--{flag.replace('_', '-')}", getattr(args, flag)]
     return subprocess.call(cmd, cwd=checkout() or Path.cwd())
 
 

@@ -5,7 +5,8 @@ With ``solver.grid_sequence = N`` (``--grid-sequence N``) the case is first solv
 over by :func:`solver.transfer.carry_state`, and the case's own mesh last.  The stick/slip front
 is then nearly in place when the fine Newton starts, so the fine mesh's Newton steps stop growing
 with the mesh, and the coarse solves cost a fraction (about 1/4 + 1/16 + …) of a fine one.  The
-answer is the fine mesh's, to the same Newton tolerance; only the starting point changes.
+answer is the fine mesh's, to the same Newton tolerance; only the starting point changes.  The
+coarse meshes are solved to looser tolerances (COARSE_OUTER_TOL, COARSE_ATOL_FACTOR).
 
 Static runs on a generated mesh only: a forming or draping run steps in load instead, and a
 user's .msh cannot be coarsened.
@@ -22,6 +23,10 @@ from .config import Config, InputError
 from .transfer import carry_state
 
 MIN_CELLS = 2  # the coarsest mesh keeps at least this many cells along each side
+# A coarse solution is only a starting point, whose discretisation error is far above these
+# tolerances: solving it as tightly as the fine mesh would buy nothing.
+COARSE_OUTER_TOL = 1e-3
+COARSE_ATOL_FACTOR = 1e-6
 
 
 def coarse_sizes(nx: int, ny: int, levels: int) -> list[tuple[int, int]]:
@@ -61,7 +66,16 @@ def initial_guess(
     initial, records = None, []
     plate = cfg["plate"]
     for nx, ny in coarse_sizes(plate["nx"], plate["ny"], levels):
-        coarse = cfg.with_overrides({"plate.nx": nx, "plate.ny": ny, "solver.grid_sequence": 0})
+        solver = cfg["solver"]
+        coarse = cfg.with_overrides(
+            {
+                "plate.nx": nx,
+                "plate.ny": ny,
+                "solver.grid_sequence": 0,
+                "solver.outer_tol": max(solver["outer_tol"], COARSE_OUTER_TOL),
+                "solver.atol_factor": max(solver["atol_factor"], COARSE_ATOL_FACTOR),
+            }
+        )
         t0 = time.perf_counter()
         sim = solve(coarse, initial=initial)
         summary = sim.summary
