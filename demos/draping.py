@@ -35,7 +35,7 @@ import ufl
 from dolfinx import fem
 from mpi4py import MPI
 
-from solver import config, draping, fishnet, forming, meshing
+from solver import config, draping, fishnet, forming, meshing, simulation
 
 comm = MPI.COMM_WORLD
 cfg = config.load("hemisphere").with_overrides(
@@ -102,11 +102,12 @@ print(
 #
 # ## Forming
 #
-# `draping.run` builds the model (`draping.DrapingModel`) and raises the punch in load steps
-# with the stepping, step cutting and outer pressure loop of `forming.solve`.
+# `simulation.run` builds the model (`draping.DrapingModel`) and raises the punch in load steps
+# with the stepping, step cutting and outer pressure loop of `simulation.solve_steps`, which
+# serves every stepped run (`draping.Steps` says what each step measures).
 
 # %%
-sim = draping.run(cfg, comm=comm, plate=plate)
+sim = simulation.run(cfg, comm=comm, plate=plate)
 d = sim.summary["draping"]
 
 # %% [markdown]

@@ -36,24 +36,23 @@ displacement u^α is a 3-vector field on it.  This is a third kinematics for the
 * **Wrinkling** is reported where a fibre direction is in compression, E'_αα < −10⁻⁴ for the
   layer's own yarns, as an area fraction and a cell field, whatever the stabilisation does.
 
-The punch stroke is applied in ``forming.steps`` load steps by :func:`solver.forming.solve` (its
-predictor, step cutting and outer pressure loop).
+The punch stroke is applied in ``forming.steps`` load steps by
+:func:`solver.simulation.solve_steps` (its predictor, step cutting and outer pressure loop).
 """
 
 from __future__ import annotations
 
 import math
-import time
 from typing import Any
 
 import basix.ufl
 import numpy as np
 import ufl
-from dolfinx import default_scalar_type, fem, io
+from dolfinx import default_scalar_type, fem
 from mpi4py import MPI
 
-from . import fishnet, forming, materials, meshing, outputs
-from .config import Config, InputError, layer_of
+from . import figures, fishnet, forming, materials, meshing, outputs
+from .config import Config, layer_of
 from .meshing import Plate
 from .model import (
     QUADRATURE,
@@ -63,10 +62,8 @@ from .model import (
     rho_eps_gradient,
     shear_angle,
 )
-from .nonlinear import ConvergenceError
 
 WRINKLE_STRAIN = -1e-4  # a fibre Green strain below this counts as compression
-SERIES_FILE = "draping.xdmf"
 TINY = 1e-12  # mm², keeps the distance to the axis off 0 (its derivative there)
 
 
@@ -129,7 +126,7 @@ def hinge_bending(u, *, D, h, facet_normal) -> ufl.core.expr.Expr:
 class DrapingModel:
     """Spaces, unknowns, tools and forms of the blank formed in space (see the module doc).
 
-    It has what :func:`solver.forming.solve` and :func:`solver.nonlinear.outer_loop` need:
+    It has what :func:`solver.simulation.solve_steps` and :func:`solver.nonlinear.outer_loop` need:
     ``u``, ``u_old``, ``u_older``, ``p``, ``bcs``, ``residual``, ``jacobian``, ``set_load``,
     ``lift_boundary_values``, ``update_pressure`` and ``accept_step``.
     """
@@ -448,7 +445,7 @@ class DrapingModel:
 
 
 class Probes:
-    """Global quantities of the current state, the same on every rank (for forming.solve)."""
+    """Global quantities of the current state, the same on every rank."""
 
     bias = False
 
@@ -522,7 +519,7 @@ class Probes:
         else:
             out["punch_force_N"] = 0.0
             out["max_tool_penetration_mm"] = 0.0
-        out["force"] = {"x": out["punch_force_N"]}  # the name forming.solve's default line uses
+        out["force"] = {"x": out["punch_force_N"]}  # as a forming step's record has it
         return out
 
 
@@ -561,38 +558,6 @@ def kinematic_shear_at_probe(cfg: Config) -> float:
 
 
 # --- outputs -------------------------------------------------------------------------------------
-
-
-class Series:
-    """draping.xdmf: one time (the stroke) per load step, for ParaView."""
-
-    def __init__(self, model: DrapingModel, probes: Probes, path) -> None:
-        m = self.model = model
-        self.xdmf = io.XDMFFile(m.mesh.comm, str(path), "w")
-        self.xdmf.write_mesh(m.mesh)
-        pts = m.W.element.interpolation_points()
-        self.vectors = [
-            (fem.Function(m.W, name=name), fem.Expression(expr, pts))
-            for name, expr in (
-                ("mean_u", m.mean),
-                ("u1", m.u1),
-                ("u2", m.u2),
-                ("slip", m.slip),
-            )
-        ]
-        self.p = fem.Function(m.P, name="p")
-        self.gamma = probes.gamma
-
-    def write(self, t: float) -> None:
-        for f, e in self.vectors:
-            f.interpolate(e)
-            self.xdmf.write_function(f, t)
-        self.p.x.array[:] = self.model.p.x.array
-        self.xdmf.write_function(self.p, t)
-        self.xdmf.write_function(self.gamma, t)
-
-    def close(self) -> None:
-        self.xdmf.close()
 
 
 def snapshot(model: DrapingModel, probes: Probes) -> dict[str, np.ndarray] | None:
@@ -637,62 +602,6 @@ def snapshot(model: DrapingModel, probes: Probes) -> dict[str, np.ndarray] | Non
     }
 
 
-FORCE_FIGURE = "punch_force.png"
-FORMED_FIGURES = {  # ASCII titles: VTK's default font has no Greek letters
-    "gamma": ("formed_shear_angle.png", "shear angle gamma [deg]"),
-    "slip": ("formed_slip.png", "slip |u1 - u2| [mm]"),
-    "pressure": ("formed_pressure.png", "contact pressure p [MPa]"),
-}
-
-
-def plot_punch_force(steps: list[dict[str, Any]], path, *, title: str) -> None:
-    """punch_force.png: the punch force against the stroke."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    s = [0.0] + [r["punch_stroke_mm"] for r in steps]
-    f = [0.0] + [r["punch_force_N"] for r in steps]
-    fig, ax = plt.subplots(figsize=(5.5, 4.0), layout="constrained")
-    ax.plot(s, f, "o-", ms=3)
-    ax.set_xlabel("punch stroke [mm]")
-    ax.set_ylabel("punch force [N]")
-    ax.set_title(title)
-    ax.grid(alpha=0.3)
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-
-
-def render_formed(shot: dict[str, np.ndarray], out, *, title: str) -> None:
-    """The formed blank in 3D, coloured by γ, by the slip and by the pressure (pyvista)."""
-    from . import figures
-
-    pv = figures._pv()
-    k = shot["cells"].shape[1]
-    cells = np.hstack([np.full((len(shot["cells"]), 1), k), shot["cells"]]).ravel()
-    kind = figures.VTK_QUAD if k == 4 else figures.VTK_TRIANGLE
-    types = np.full(len(shot["cells"]), kind, dtype=np.uint8)
-    grid = pv.UnstructuredGrid(cells, types, shot["points"])
-    for key, (name, label) in FORMED_FIGURES.items():
-        grid.cell_data[label] = shot[key]
-        pl = figures._plotter()
-        bar = {"title": label, "color": "black", "vertical": True, "position_x": 0.86}
-        pl.add_mesh(
-            grid,
-            scalars=label,
-            cmap="viridis",
-            show_edges=True,
-            edge_color="#555555",
-            line_width=0.3,
-            scalar_bar_args=bar,
-        )
-        pl.camera_position = "iso"
-        pl.camera.elevation = 10.0
-        pl.add_text(title, position="upper_left", font_size=14, color="black")
-        figures._save(pl, out / name)
-
-
 # --- the driver ----------------------------------------------------------------------------------
 
 
@@ -713,102 +622,110 @@ def build_model(cfg: Config, *, comm: MPI.Comm = MPI.COMM_WORLD, plate: Plate | 
     return DrapingModel(plate, cfg)
 
 
-def run(
-    cfg: Config,
-    *,
-    comm: MPI.Comm = MPI.COMM_WORLD,
-    petsc_options: dict[str, Any] | None = None,
-    quiet: bool = False,
-    out=None,
-    plate: Plate | None = None,
-    kinematics: bool = True,
-):
-    """Form the blank of ``cfg``; with ``out``, write the time series and the pictures.
+class Steps:
+    """What a draping run measures, writes and reports at each load step, for
+    :func:`solver.simulation.solve_steps` (its :class:`~solver.simulation.Steps` contract).
+    ``kinematics``: compare with the pin-jointed net draped over the punch (the summary's
+    ``kinematic_shear_angle_at_probe_deg``; NaN without)."""
 
-    Returns a :class:`solver.simulation.Simulation` whose summary has the ``draping`` block;
-    raises :class:`ConvergenceError` when a step cannot be cut further."""
-    from .simulation import Simulation
+    series_file = outputs.STEP_SERIES_FILES["draping"]
+    restartable = False  # the tools' motion in the step is not part of the restart state
 
-    t_start = time.perf_counter()
+    def __init__(self, model: DrapingModel, *, kinematics: bool = True) -> None:
+        self.model = model
+        self.cfg = model.cfg
+        self.kinematics = kinematics
+        self.shots: list = []
+        self.probes = Probes(model)
+        self.n_cells = self.probes.n_cells
+        self.d_final = forming.loaded_displacement(model.cfg)
+        m = model
+        pts = m.W.element.interpolation_points()
+        self._vectors = [
+            (fem.Function(m.W, name=name), fem.Expression(expr, pts))
+            for name, expr in (
+                ("mean_u", m.mean),
+                ("u1", m.u1),
+                ("u2", m.u2),
+                ("slip", m.slip),
+            )
+        ]
+        self._p = fem.Function(m.P, name="p")
 
-    def log(message: str) -> None:
-        if comm.rank == 0 and not quiet:
-            print(message, flush=True)
-
-    if cfg["forming"]["steps"] < 1:
-        raise InputError("draping needs forming.steps >= 1 (the punch stroke's load steps)")
-    model = build_model(cfg, comm=comm, plate=plate)
-    dofs = model.V.dofmap.index_map.size_global * model.V.dofmap.index_map_bs
-    d = cfg["draping"]
-    log(
-        f"warpweft: draping case {cfg.name}, {dofs} unknowns on {comm.size} rank(s), "
-        f"{cfg['forming']['steps']} load steps to a stroke of {d['stroke']:g} mm, "
-        f"theta = {cfg['material']['theta']:g} deg, punch radius {d['punch_radius']:g} mm, "
-        f"holder {d['holder']}"
-    )
-    probes = Probes(model)
-    series = Series(model, probes, out.tmp / SERIES_FILE) if out is not None else None
-
-    def on_step(record: dict[str, Any]) -> None:
-        if series is not None:
-            series.write(record["punch_stroke_mm"])
-
-    try:
-        result = forming.solve(
-            model,
-            petsc_options=petsc_options,
-            log=log,
-            on_step=on_step,
-            probes=probes,
-            progress=progress,
+    def header(self, *, dofs: int, ranks: int) -> str:
+        cfg, d = self.cfg, self.cfg["draping"]
+        return (
+            f"warpweft: draping case {cfg.name}, {dofs} unknowns on {ranks} rank(s), "
+            f"{cfg['forming']['steps']} load steps to a stroke of {d['stroke']:g} mm, "
+            f"theta = {cfg['material']['theta']:g} deg, punch radius {d['punch_radius']:g} mm, "
+            f"holder {d['holder']}"
         )
-    except ConvergenceError as err:
-        err.model = model
-        raise
-    finally:
-        if series is not None:
-            series.close()
-    steps = result.steps
-    last = steps[-1]
-    kin = kinematic_shear_at_probe(cfg) if kinematics and model.tools_on else math.nan
-    draping = {
-        "punch_stroke_mm": [s["punch_stroke_mm"] for s in steps],
-        "punch_force_N": [s["punch_force_N"] for s in steps],
-        "max_shear_angle_deg": last["max_shear_angle_deg"],
-        "shear_angle_at_probe_deg": last["shear_angle_at_probe_deg"],
-        "kinematic_shear_angle_at_probe_deg": kin,
-        "max_tool_penetration_mm": max(s["max_tool_penetration_mm"] for s in steps),
-        "wrinkling_area_fraction": last["wrinkling_area_fraction"],
-        "slip_area_fraction": last["slip_fraction"],
-        "stabilisation_energy_fraction": max(s["stabilisation_energy_fraction"] for s in steps),
-    }
-    summary: dict[str, Any] = {
-        "converged": True,
-        "kappa": [layer.knockdown for layer in model.layers],
-        "dofs": dofs,
-        "ranks": comm.size,
-        "outer_iterations": sum(s["outer_iterations"] for s in steps),
-        "newton_iterations": result.newton_iterations,
-        "step_cuts": result.cuts,
-        "steps": steps,
-        "draping": draping,
-        "probe_point_mm": list(probes.probe_point),
-        "parameters": cfg.data,
-    }
-    log(
-        f"shear angle at the probe {draping['shear_angle_at_probe_deg']:.2f} deg (pin-jointed net "
-        f"{kin:.2f} deg); max {draping['max_shear_angle_deg']:.2f} deg; wrinkling "
-        f"{100 * draping['wrinkling_area_fraction']:.2f} %; stabilisation "
-        f"{100 * draping['stabilisation_energy_fraction']:.3f} % of the energy"
-    )
-    if out is not None:
-        shot = snapshot(model, probes)
-        title = f"{cfg.name}: theta = {cfg['material']['theta']:g} deg, stroke {d['stroke']:g} mm"
-        if comm.rank == 0:
-            plot_punch_force(steps, out.tmp / FORCE_FIGURE, title=title)
-        from .figures import on_rank0
 
-        on_rank0(comm, render_formed, shot, out.tmp, title=title)
-    summary["wall_time_s"] = comm.allreduce(time.perf_counter() - t_start, op=MPI.MAX)
-    sim = Simulation(cfg=cfg, model=model, result=result, summary=summary)
-    return sim
+    def displacement(self, t: float) -> float:
+        return t * self.d_final
+
+    def measure(self, t: float) -> dict[str, Any]:
+        return self.probes.measure(self.cfg["forming"]["locking_angle"])
+
+    def progress(self, record: dict[str, Any]) -> str:
+        return progress(record)
+
+    def series_time(self, record: dict[str, Any]) -> float:
+        return record["punch_stroke_mm"]
+
+    def series_fields(self) -> list[fem.Function]:
+        """The mean displacement, u1, u2, the slip, p and γ."""
+        for f, e in self._vectors:
+            f.interpolate(e)
+        self._p.x.array[:] = self.model.p.x.array
+        return [*(f for f, _ in self._vectors), self._p, self.probes.gamma]
+
+    def accepted(self, record: dict[str, Any], *, snapshots: bool) -> None:
+        pass
+
+    def restore(self, shots: list, t: float) -> None:
+        raise NotImplementedError("a draping run cannot be restarted")
+
+    def summary(self, result) -> dict[str, Any]:
+        steps = result.steps
+        last = steps[-1]
+        cfg = self.cfg
+        kin = kinematic_shear_at_probe(cfg) if self.kinematics and self.model.tools_on else math.nan
+        self.draping = {
+            "punch_stroke_mm": [s["punch_stroke_mm"] for s in steps],
+            "punch_force_N": [s["punch_force_N"] for s in steps],
+            "max_shear_angle_deg": last["max_shear_angle_deg"],
+            "shear_angle_at_probe_deg": last["shear_angle_at_probe_deg"],
+            "kinematic_shear_angle_at_probe_deg": kin,
+            "max_tool_penetration_mm": max(s["max_tool_penetration_mm"] for s in steps),
+            "wrinkling_area_fraction": last["wrinkling_area_fraction"],
+            "slip_area_fraction": last["slip_fraction"],
+            "stabilisation_energy_fraction": max(s["stabilisation_energy_fraction"] for s in steps),
+        }
+        return {
+            "outer_iterations": sum(s["outer_iterations"] for s in steps),
+            "newton_iterations": sum(result.newton_iterations),
+            "step_cuts": result.cuts,
+            "steps": steps,
+            "draping": self.draping,
+            "probe_point_mm": list(self.probes.probe_point),
+        }
+
+    def report(self, summary: dict[str, Any]) -> str | None:
+        d = summary["draping"]
+        return (
+            f"shear angle at the probe {d['shear_angle_at_probe_deg']:.2f} deg (pin-jointed net "
+            f"{d['kinematic_shear_angle_at_probe_deg']:.2f} deg); max "
+            f"{d['max_shear_angle_deg']:.2f} deg; wrinkling "
+            f"{100 * d['wrinkling_area_fraction']:.2f} %; stabilisation "
+            f"{100 * d['stabilisation_energy_fraction']:.3f} % of the energy"
+        )
+
+    def figures(self, result, folder) -> None:
+        """punch_force.png and the formed blank (formed_*.png) into ``folder``.  Collective."""
+        cfg, d = self.cfg, self.cfg["draping"]
+        shot = snapshot(self.model, self.probes)
+        title = f"{cfg.name}: theta = {cfg['material']['theta']:g} deg, stroke {d['stroke']:g} mm"
+        figures.on_rank0(
+            self.model.mesh.comm, figures.draping_figures, result.steps, shot, folder, title=title
+        )

@@ -890,3 +890,164 @@ def adapted_mesh_picture(data: Gathered, path: Path, *, case: str) -> None:
     )
     _plan_view(pl, data.points, bar=False)
     _save(pl, path)
+
+
+# --- forming: the load steps of a forming run (solver/forming.py) -----------------------------
+
+FORCE_FIGURE = "force_displacement.png"
+CENTRAL_FIGURE = "central_shear_angle.png"
+MAPS_FIGURE = "shear_angle_maps.png"
+
+
+def forming_figures(
+    steps: list[dict[str, Any]],
+    shots: list[tuple[dict[str, Any], dict[str, np.ndarray]]],
+    folder: Path,
+    *,
+    title: str,
+    locking: float,
+    central: bool,
+) -> None:
+    """The pictures of a forming run into ``folder``: :data:`FORCE_FIGURE`,
+    :data:`MAPS_FIGURE` and, with ``central`` (bias extension), :data:`CENTRAL_FIGURE`."""
+    plot_force_displacement(steps, folder / FORCE_FIGURE, title=title)
+    plot_shear_maps(shots, folder / MAPS_FIGURE, locking=locking)
+    if central:
+        plot_central_angle(steps, folder / CENTRAL_FIGURE, title=title)
+
+
+def plot_force_displacement(steps: list[dict[str, Any]], path: Path, *, title: str) -> None:
+    """force_displacement.png: the pull force against the end displacement."""
+    plt = _pyplot()
+    d = [0.0] + [s["displacement"] for s in steps]
+    f = [0.0] + [s["force"]["x"] for s in steps]
+    fig, ax = plt.subplots(figsize=(5.5, 4.0), layout="constrained")
+    ax.plot(d, f, "o-", ms=3)
+    ax.set_xlabel("end displacement d [mm]")
+    ax.set_ylabel("force [N]")
+    ax.set_title(title)
+    ax.grid(alpha=0.3)
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def plot_shear_maps(
+    shots: list[tuple[dict[str, Any], dict[str, np.ndarray]]], path: Path, *, locking: float
+) -> None:
+    """shear_angle_maps.png: |γ| on the deformed specimen at several load steps."""
+    plt = _pyplot()
+    from matplotlib.collections import PolyCollection
+
+    vmax = max(float(s["gamma"].max(initial=0.0)) for _, s in shots) or 1.0
+    fig, axes = plt.subplots(
+        len(shots), 1, figsize=(6.5, 2.1 * len(shots) + 0.6), layout="constrained", squeeze=False
+    )
+    for ax, (record, shot) in zip(axes[:, 0], shots, strict=True):
+        pc = PolyCollection(
+            shot["polygons"], array=shot["gamma"], cmap="viridis", edgecolors="face", linewidths=0.2
+        )
+        pc.set_clim(0.0, vmax)
+        ax.add_collection(pc)
+        locked = shot["gamma"] > locking
+        if locked.any():
+            ax.add_collection(
+                PolyCollection(
+                    shot["polygons"][locked], facecolors="none", edgecolors="red", linewidths=0.6
+                )
+            )
+        ax.autoscale_view()
+        ax.set_aspect("equal")
+        text = (
+            f"d = {record['displacement']:.1f} mm, max |γ| = {record['max_shear_angle_deg']:.1f}°"
+        )
+        if "central_shear_angle_deg" in record:
+            text += f", centre {record['central_shear_angle_deg']:.1f}°"
+            if record.get("kinematic_shear_angle_deg") is not None:
+                text += f" (kinematic {record['kinematic_shear_angle_deg']:.1f}°)"
+        ax.set_title(text, fontsize=9)
+        ax.set_xlabel("x [mm]")
+        ax.set_ylabel("y [mm]")
+    fig.colorbar(pc, ax=axes[:, 0].tolist(), label="shear angle |γ| [deg]", shrink=0.8)
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def plot_central_angle(steps: list[dict[str, Any]], path: Path, *, title: str) -> None:
+    """central_shear_angle.png: the central-zone shear angle against the kinematic prediction."""
+    import math
+
+    plt = _pyplot()
+    d = [0.0] + [s["displacement"] for s in steps]
+    fe = [0.0] + [s["central_shear_angle_deg"] for s in steps]
+    kin = [0.0] + [s["kinematic_shear_angle_deg"] for s in steps]
+    fig, ax = plt.subplots(figsize=(5.5, 4.0), layout="constrained")
+    ax.plot(d, fe, "o", ms=4, label="warpweft, central zone")
+    ax.plot(d, [math.nan if k is None else k for k in kin], "-", label="pin-jointed net")
+    ax.set_xlabel("end displacement d [mm]")
+    ax.set_ylabel("shear angle [deg]")
+    ax.set_title(title)
+    ax.grid(alpha=0.3)
+    ax.legend()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+# --- draping: the blank formed over a punch (solver/draping.py) -------------------------------
+
+PUNCH_FORCE_FIGURE = "punch_force.png"
+FORMED_FIGURES = {  # ASCII titles: VTK's default font has no Greek letters
+    "gamma": ("formed_shear_angle.png", "shear angle gamma [deg]"),
+    "slip": ("formed_slip.png", "slip |u1 - u2| [mm]"),
+    "pressure": ("formed_pressure.png", "contact pressure p [MPa]"),
+}
+
+
+def draping_figures(
+    steps: list[dict[str, Any]], shot: dict[str, np.ndarray], folder: Path, *, title: str
+) -> None:
+    """The pictures of a draping run into ``folder``: :data:`PUNCH_FORCE_FIGURE` and the
+    formed blank, :data:`FORMED_FIGURES`."""
+    plot_punch_force(steps, folder / PUNCH_FORCE_FIGURE, title=title)
+    render_formed(shot, folder, title=title)
+
+
+def plot_punch_force(steps: list[dict[str, Any]], path: Path, *, title: str) -> None:
+    """punch_force.png: the punch force against the stroke."""
+    plt = _pyplot()
+    s = [0.0] + [r["punch_stroke_mm"] for r in steps]
+    f = [0.0] + [r["punch_force_N"] for r in steps]
+    fig, ax = plt.subplots(figsize=(5.5, 4.0), layout="constrained")
+    ax.plot(s, f, "o-", ms=3)
+    ax.set_xlabel("punch stroke [mm]")
+    ax.set_ylabel("punch force [N]")
+    ax.set_title(title)
+    ax.grid(alpha=0.3)
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def render_formed(shot: dict[str, np.ndarray], out: Path, *, title: str) -> None:
+    """The formed blank in 3D, coloured by γ, by the slip and by the pressure (pyvista)."""
+    pv = _pv()
+    k = shot["cells"].shape[1]
+    cells = np.hstack([np.full((len(shot["cells"]), 1), k), shot["cells"]]).ravel()
+    kind = VTK_QUAD if k == 4 else VTK_TRIANGLE
+    types = np.full(len(shot["cells"]), kind, dtype=np.uint8)
+    grid = pv.UnstructuredGrid(cells, types, shot["points"])
+    for key, (name, label) in FORMED_FIGURES.items():
+        grid.cell_data[label] = shot[key]
+        pl = _plotter()
+        bar = {"title": label, "color": "black", "vertical": True, "position_x": 0.86}
+        pl.add_mesh(
+            grid,
+            scalars=label,
+            cmap="viridis",
+            show_edges=True,
+            edge_color="#555555",
+            line_width=0.3,
+            scalar_bar_args=bar,
+        )
+        pl.camera_position = "iso"
+        pl.camera.elevation = 10.0
+        pl.add_text(title, position="upper_left", font_size=14, color="black")
+        _save(pl, out / name)

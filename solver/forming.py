@@ -42,38 +42,32 @@ pressure loop fails, the increment is halved and retried down to ``forming.min_s
 from __future__ import annotations
 
 import math
-import sys
-import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import basix.ufl
 import numpy as np
 import ufl
-from dolfinx import default_scalar_type, fem, io
+from dolfinx import default_scalar_type, fem
 from mpi4py import MPI
 
-from . import materials, meshing, outputs
+from . import figures, materials, meshing, outputs
 from .config import Config, InputError
 from .meshing import Plate
 from .model import (
     QUADRATURE,
     TwoLayerModel,
     fibre_image,
-    refuse_rigid_motions,
     rho_eps,
     safe_norm,
     shear_angle,
 )
-from .nonlinear import ConvergenceError, NewtonSolver, outer_loop
 
 # A prescribed motion: (load factor t, points x of shape (3, n)) -> displacement (2, n).
 Motion = Callable[[float, np.ndarray], np.ndarray]
 
 SLIDING = 1e-6  # a step slides where it adds more than SLIDING ε of irreversible slip
-SERIES_FILE = "forming.xdmf"  # the time series, one time per load step
 
 
 # --- the equations of forming, once each ------------------------------------------------------
@@ -289,13 +283,14 @@ def build_model(
     comm: MPI.Comm = MPI.COMM_WORLD,
     path: Motion | None = None,
     plate: Plate | None = None,
+    body_forces=None,
 ) -> FormingModel:
     """Mesh the plate of ``cfg`` (or take ``plate``) and set up its forming model."""
     check_supported(cfg)
     if plate is not None:
-        return FormingModel(plate, cfg, path=path)
+        return FormingModel(plate, cfg, body_forces=body_forces, path=path)
     mesh = meshing.from_config(cfg["plate"], comm=comm)
-    return FormingModel(mesh, cfg, path=path)
+    return FormingModel(mesh, cfg, body_forces=body_forces, path=path)
 
 
 def loaded_displacement(cfg: Config) -> float:
@@ -362,185 +357,28 @@ class Probes:
         return out
 
 
-# --- the quasi-static driver ------------------------------------------------------------------
+# --- the steps of a forming run (simulation.solve_steps drives them) ---------------------------
 
 
-@dataclass
-class FormingResult:
-    """The accepted load steps (one dict each), the step cuts and the Newton iterations."""
+class Steps:
+    """What a forming run measures, writes and reports at each load step, for
+    :func:`solver.simulation.solve_steps` (its :class:`~solver.simulation.Steps` contract)."""
 
-    steps: list[dict[str, Any]] = field(default_factory=list)
-    cuts: int = 0
-    newton_iterations: int = 0
-    converged: bool = False
+    series_file = outputs.STEP_SERIES_FILES["forming"]
+    restartable = True
 
-    @property
-    def history(self) -> list[dict[str, Any]]:
-        return self.steps
-
-
-def _set_atol(newton: NewtonSolver, atol: float) -> None:
-    newton.atol = atol
-    rtol, _, stol, max_it = newton.snes.getTolerances()
-    newton.snes.setTolerances(atol=atol, rtol=rtol, stol=stol, max_it=max_it)
-
-
-def solve(
-    model: FormingModel,
-    *,
-    petsc_options: dict[str, Any] | None = None,
-    log: Callable[[str], None] = print,
-    on_step: Callable[[dict[str, Any]], None] | None = None,
-    probes: Probes | None = None,
-    resume: dict[str, Any] | None = None,
-    on_accept: Callable[[dict[str, Any]], None] | None = None,
-    progress: Callable[[dict[str, Any]], str] | None = None,
-) -> FormingResult:
-    """Raise the load factor from 0 to 1 in ``forming.steps`` increments, cutting on failure.
-
-    ``progress(record)``, if given, writes the progress line of an accepted step (the draping
-    model of :mod:`solver.draping` reports its own quantities); ``probes`` measures each step.
-
-    Each step: the new boundary values, the predictor u = u_n + (Δt/Δt_prev)(u_n − u_{n−1})
-    (for proportional loading; u_n along a ``path``), then the pressure loop of §5.2 (Newton
-    on the frozen-p problem, p ← p(u)).  A failed step is undone and retried with half the
-    increment; the increment grows back (doubling) up to 1/steps after each success.  Raises
-    :class:`ConvergenceError` when it would fall below ``forming.min_step``.
-
-    ``resume``: the driver's state after an accepted step (as given to ``on_accept``, called
-    after every accepted step), with the model's fields already restored: continue from there.
-    """
-    cfg = model.cfg
-    fcfg = cfg["forming"]
-    options = {**cfg["solver"]["petsc"], **(petsc_options or {})}
-    newton = NewtonSolver(model.residual, model.jacobian, model.u, model.bcs, options=options)
-    probes = probes or Probes(model)
-    result = FormingResult()
-    d_final = loaded_displacement(cfg)
-    geometry = cfg["plate"]
-    locking = fcfg["locking_angle"]
-    dt_nominal = 1.0 / fcfg["steps"]
-    dt, dt_prev, t = dt_nominal, 0.0, 0.0
-    u, u_old, u_older = model.u.x.array, model.u_old.x.array, model.u_older.x.array
-    p_saved = model.p.x.array.copy()
-    warned = False
-    scale = 0.0
-    if resume is not None:
-        t, dt, dt_prev, scale = (resume[k] for k in ("t", "dt", "dt_prev", "scale"))
-        warned = resume["warned"]
-        result.steps = list(resume["steps"])
-        result.cuts = resume["cuts"]
-        result.newton_iterations = resume["newton_iterations"]
-    try:
-        while t < 1.0 - 1e-12:
-            dt = min(dt, 1.0 - t)
-            t0 = time.perf_counter()
-            # The tolerance: atol_factor |F| at the last state lifted onto the new boundary
-            # values, a measure of an increment's load (not of the predictor's quality); the
-            # largest so far, so that a step that adds no load (a hold) has one too.
-            model.set_load(t + dt)
-            u[:] = u_old
-            model.lift_boundary_values()
-            scale = max(scale, newton.residual_norm())
-            _set_atol(newton, cfg["solver"]["atol_factor"] * max(scale, 1e-300))
-            if dt_prev > 0 and model.proportional:  # a path need not continue as it went
-                u[:] = u_old + (dt / dt_prev) * (u_old - u_older)
-                model.u.x.scatter_forward()
-            try:
-                outer = outer_loop(
-                    model,
-                    newton,
-                    tol=cfg["solver"]["outer_tol"],
-                    max_outer=cfg["solver"]["max_outer"],
-                    log=lambda message: None,
-                )
-            except ConvergenceError as err:
-                result.cuts += 1
-                result.newton_iterations += sum(h["newton_iterations"] for h in err.history)
-                u[:] = u_old
-                model.u.x.scatter_forward()
-                model.p.x.array[:] = p_saved
-                step = len(result.steps) + 1
-                if dt / 2 < fcfg["min_step"] * (1 - 1e-12):
-                    raise ConvergenceError(
-                        f"load step {step} (load factor {t + dt:.4g}) failed and its increment "
-                        f"cannot be cut below forming.min_step = {fcfg['min_step']:g}: {err}",
-                        [*result.steps, *err.history],
-                    ) from None
-                dt /= 2
-                log(f"step {step:3d}: {err}; cutting the increment to {dt:.4g}")
-                continue
-            its = sum(outer.newton_iterations)
-            result.newton_iterations += its
-            t += dt
-            record: dict[str, Any] = {
-                "step": len(result.steps) + 1,
-                "load_factor": t,
-                "displacement": t * d_final,
-                "increment": dt,
-                "outer_iterations": len(outer.history),
-                "newton_iterations": its,
-                **probes.measure(locking),
-            }
-            if probes.bias:
-                record["kinematic_shear_angle_deg"] = kinematic_shear_angle(
-                    length=geometry["length"],
-                    width=geometry["width"],
-                    displacement=t * d_final,
-                )
-            record["time_s"] = time.perf_counter() - t0
-            result.steps.append(record)
-            model.accept_step()
-            p_saved[:] = model.p.x.array
-            dt_prev = dt
-            log(
-                progress(record)
-                if progress is not None
-                else f"step {record['step']:3d}: load {t:6.4f} (d = {record['displacement']:7.3f} "
-                f"mm), newton {its:3d} its ({len(outer.history)} outer), "
-                f"slip {100 * record['slip_fraction']:6.2f} %, max gamma "
-                f"{record['max_shear_angle_deg']:6.2f} deg, F = {record['force']['x']:.5g} N"
-            )
-            if record["locked_cells"] and not warned:
-                warned = True
-                log(
-                    f"warning: {record['locked_cells']} of {probes.n_cells} cells beyond the "
-                    f"locking angle {locking:g} deg at step {record['step']} (field 'locked')"
-                )
-            if on_step is not None:
-                on_step(record)
-            dt = min(2.0 * dt, dt_nominal)
-            if on_accept is not None:
-                on_accept(
-                    {
-                        "t": t,
-                        "dt": dt,
-                        "dt_prev": dt_prev,
-                        "scale": scale,
-                        "warned": warned,
-                        "steps": result.steps,
-                        "cuts": result.cuts,
-                        "newton_iterations": result.newton_iterations,
-                    }
-                )
-    finally:
-        newton.destroy()
-    result.converged = True
-    return result
-
-
-# --- outputs ------------------------------------------------------------------------------------
-
-
-class Series:
-    """The XDMF time series for ParaView: one time value (the load factor) per load step."""
-
-    def __init__(self, model: FormingModel, probes: Probes, path: Path) -> None:
+    def __init__(self, model: FormingModel) -> None:
+        self.model = model
+        self.cfg = cfg = model.cfg
+        self.probes = Probes(model)
+        self.n_cells = self.probes.n_cells
+        self.locking = cfg["forming"]["locking_angle"]
+        self.d_final = loaded_displacement(cfg)
+        self.shots: list[tuple[dict[str, Any], dict[str, np.ndarray]]] = []
+        self.pending = list(MAP_FRACTIONS)  # load factors still to take a shear map at
         m = model
-        self.xdmf = io.XDMFFile(m.mesh.comm, str(path), "w")
-        self.xdmf.write_mesh(m.mesh)
         points = m.W.element.interpolation_points()
-        self.vectors = [
+        self._vectors = [
             (fem.Function(m.W, name=name), fem.Expression(expr, points))
             for name, expr in (
                 ("u1", m.u1),
@@ -549,20 +387,105 @@ class Series:
                 ("slip_increment", m.slip_increment),
             )
         ]
-        self.p = fem.Function(m.P, name="p")
-        self.model = m
-        self.cells = [probes.gamma, probes.locked]
+        self._p = fem.Function(m.P, name="p")
 
-    def write(self, t: float) -> None:
-        for f, e in self.vectors:
+    def header(self, *, dofs: int, ranks: int) -> str:
+        cfg = self.cfg
+        return (
+            f"warpweft: forming case {cfg.name}, {dofs} unknowns on {ranks} rank(s), "
+            f"{cfg['forming']['steps']} load steps, theta = {cfg['material']['theta']:g} deg, "
+            f"eta = {cfg['contact']['eta']:g} MPa, mu = {cfg['contact']['mu']:g}"
+        )
+
+    def displacement(self, t: float) -> float:
+        """The pull at load factor t (NaN without a loaded x displacement)."""
+        return t * self.d_final
+
+    def measure(self, t: float) -> dict[str, Any]:
+        out = self.probes.measure(self.locking)
+        if self.probes.bias:
+            geometry = self.cfg["plate"]
+            out["kinematic_shear_angle_deg"] = kinematic_shear_angle(
+                length=geometry["length"], width=geometry["width"], displacement=t * self.d_final
+            )
+        return out
+
+    def progress(self, record: dict[str, Any]) -> str:
+        return (
+            f"step {record['step']:3d}: load {record['load_factor']:6.4f} "
+            f"(d = {record['displacement']:7.3f} mm), newton {record['newton_iterations']:3d} its "
+            f"({record['outer_iterations']} outer), slip {100 * record['slip_fraction']:6.2f} %, "
+            f"max gamma {record['max_shear_angle_deg']:6.2f} deg, "
+            f"F = {record['force']['x']:.5g} N"
+        )
+
+    def series_time(self, record: dict[str, Any]) -> float:
+        return record["load_factor"]
+
+    def series_fields(self) -> list[fem.Function]:
+        """u1, u2, the slip and its increment in the step, p, γ and the locked cells."""
+        for f, e in self._vectors:
             f.interpolate(e)
-            self.xdmf.write_function(f, t)
-        self.p.x.array[:] = self.model.p.x.array
-        for f in (self.p, *self.cells):
-            self.xdmf.write_function(f, t)
+        self._p.x.array[:] = self.model.p.x.array
+        return [*(f for f, _ in self._vectors), self._p, self.probes.gamma, self.probes.locked]
 
-    def close(self) -> None:
-        self.xdmf.close()
+    def accepted(self, record: dict[str, Any], *, snapshots: bool) -> None:
+        """Take the shear-angle maps' snapshot when the load passes one of MAP_FRACTIONS."""
+        t = record["load_factor"]
+        if snapshots and self.pending and t >= self.pending[0] - 1e-9:
+            while self.pending and t >= self.pending[0] - 1e-9:
+                self.pending.pop(0)
+            self.shots.append((record, snapshot(self.model, self.probes.gamma)))
+
+    def restore(self, shots: list, t: float) -> None:
+        """Continue after a restart at load factor t with the snapshots taken so far."""
+        self.shots = list(shots)
+        self.pending = [f for f in MAP_FRACTIONS if t < f - 1e-9]
+
+    def summary(self, result) -> dict[str, Any]:
+        steps = result.steps
+        last = steps[-1]
+        out: dict[str, Any] = {
+            **outputs.summarise(self.model),
+            "outer_iterations": sum(s["outer_iterations"] for s in steps),
+            "newton_iterations": sum(result.newton_iterations),
+            "step_cuts": result.cuts,
+            "steps": steps,
+            "force_displacement": [[s["displacement"], s["force"]["x"]] for s in steps],
+            "max_shear_angle_deg": last["max_shear_angle_deg"],
+            "locked_cells": last["locked_cells"],
+            "friction_dissipation": sum(s["dissipation_step"] for s in steps),
+        }
+        if self.probes.bias:
+            out["central_shear_angle_deg"] = last["central_shear_angle_deg"]
+            out["kinematic_shear_angle_deg"] = last["kinematic_shear_angle_deg"]
+        return out
+
+    def report(self, summary: dict[str, Any]) -> str | None:
+        if not self.probes.bias:
+            return None
+        kin = summary["kinematic_shear_angle_deg"]
+        return (
+            f"central shear angle {summary['central_shear_angle_deg']:.2f} deg; pin-jointed net "
+            + (f"{kin:.2f} deg" if kin is not None else "beyond its locking limit")
+        )
+
+    def figures(self, result, folder: Path) -> None:
+        """force_displacement.png, shear_angle_maps.png and (bias extension)
+        central_shear_angle.png into ``folder``.  Collective: drawn on rank 0."""
+        cfg = self.cfg
+        comm = self.model.mesh.comm
+        title = f"{cfg.name}: {cfg['plate']['length']:g} x {cfg['plate']['width']:g} mm"
+        figures.on_rank0(
+            comm,
+            figures.forming_figures,
+            result.steps,
+            self.shots,
+            folder,
+            title=title,
+            locking=self.locking,
+            central=self.probes.bias,
+        )
 
 
 def snapshot(model: FormingModel, gamma: fem.Function) -> dict[str, np.ndarray] | None:
@@ -587,219 +510,4 @@ def snapshot(model: FormingModel, gamma: fem.Function) -> dict[str, np.ndarray] 
     }
 
 
-def plot_force_displacement(steps: list[dict[str, Any]], path: Path, *, title: str) -> None:
-    """force_displacement.png: the pull force against the end displacement."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    d = [0.0] + [s["displacement"] for s in steps]
-    f = [0.0] + [s["force"]["x"] for s in steps]
-    fig, ax = plt.subplots(figsize=(5.5, 4.0), layout="constrained")
-    ax.plot(d, f, "o-", ms=3)
-    ax.set_xlabel("end displacement d [mm]")
-    ax.set_ylabel("force [N]")
-    ax.set_title(title)
-    ax.grid(alpha=0.3)
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-
-
-def plot_shear_maps(
-    shots: list[tuple[dict[str, Any], dict[str, np.ndarray]]], path: Path, *, locking: float
-) -> None:
-    """shear_angle_maps.png: |γ| on the deformed specimen at several load steps."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    from matplotlib.collections import PolyCollection
-
-    vmax = max(float(s["gamma"].max(initial=0.0)) for _, s in shots) or 1.0
-    fig, axes = plt.subplots(
-        len(shots), 1, figsize=(6.5, 2.1 * len(shots) + 0.6), layout="constrained", squeeze=False
-    )
-    for ax, (record, shot) in zip(axes[:, 0], shots, strict=True):
-        pc = PolyCollection(
-            shot["polygons"], array=shot["gamma"], cmap="viridis", edgecolors="face", linewidths=0.2
-        )
-        pc.set_clim(0.0, vmax)
-        ax.add_collection(pc)
-        locked = shot["gamma"] > locking
-        if locked.any():
-            ax.add_collection(
-                PolyCollection(
-                    shot["polygons"][locked], facecolors="none", edgecolors="red", linewidths=0.6
-                )
-            )
-        ax.autoscale_view()
-        ax.set_aspect("equal")
-        text = (
-            f"d = {record['displacement']:.1f} mm, max |γ| = {record['max_shear_angle_deg']:.1f}°"
-        )
-        if "central_shear_angle_deg" in record:
-            text += f", centre {record['central_shear_angle_deg']:.1f}°"
-            if record.get("kinematic_shear_angle_deg") is not None:
-                text += f" (kinematic {record['kinematic_shear_angle_deg']:.1f}°)"
-        ax.set_title(text, fontsize=9)
-        ax.set_xlabel("x [mm]")
-        ax.set_ylabel("y [mm]")
-    fig.colorbar(pc, ax=axes[:, 0].tolist(), label="shear angle |γ| [deg]", shrink=0.8)
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-
-
-def plot_central_angle(steps: list[dict[str, Any]], path: Path, *, title: str) -> None:
-    """central_shear_angle.png: the central-zone shear angle against the kinematic prediction."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    d = [0.0] + [s["displacement"] for s in steps]
-    fe = [0.0] + [s["central_shear_angle_deg"] for s in steps]
-    kin = [0.0] + [s["kinematic_shear_angle_deg"] for s in steps]
-    fig, ax = plt.subplots(figsize=(5.5, 4.0), layout="constrained")
-    ax.plot(d, fe, "o", ms=4, label="warpweft, central zone")
-    ax.plot(d, [math.nan if k is None else k for k in kin], "-", label="pin-jointed net")
-    ax.set_xlabel("end displacement d [mm]")
-    ax.set_ylabel("shear angle [deg]")
-    ax.set_title(title)
-    ax.grid(alpha=0.3)
-    ax.legend()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-
-
-FORCE_FIGURE = "force_displacement.png"
-CENTRAL_FIGURE = "central_shear_angle.png"
-MAPS_FIGURE = "shear_angle_maps.png"
 MAP_FRACTIONS = (0.25, 0.5, 0.75, 1.0)  # load factors of the shear-angle maps
-
-
-def run(
-    cfg: Config,
-    *,
-    comm: MPI.Comm = MPI.COMM_WORLD,
-    petsc_options: dict[str, Any] | None = None,
-    quiet: bool = False,
-    out: outputs.OutputDir | None = None,
-    path: Motion | None = None,
-    plate: Plate | None = None,
-    restart: str | Path | None = None,
-):
-    """Solve the forming case ``cfg``; with ``out``, write the time series and the figures,
-    and after every step the restart state (solver/restart.py) into ``out``'s folder.
-    ``restart``: a run folder whose restart state to continue from.
-
-    Returns a :class:`solver.simulation.Simulation` whose ``result`` is a
-    :class:`FormingResult`; raises :class:`ConvergenceError` when a step cannot be cut further.
-    """
-    from .simulation import Simulation
-
-    t_start = time.perf_counter()
-
-    def log(message: str) -> None:
-        if comm.rank == 0 and not quiet:
-            print(message, flush=True)
-
-    model = build_model(cfg, comm=comm, path=path, plate=plate)
-    refuse_rigid_motions(model)
-    dofs = model.V.dofmap.index_map.size_global * model.V.dofmap.index_map_bs
-    fcfg = cfg["forming"]
-    log(
-        f"warpweft: forming case {cfg.name}, {dofs} unknowns on {comm.size} rank(s), "
-        f"{fcfg['steps']} load steps, theta = {cfg['material']['theta']:g} deg, "
-        f"eta = {cfg['contact']['eta']:g} MPa, mu = {cfg['contact']['mu']:g}"
-    )
-    probes = Probes(model)
-    shots: list[tuple[dict[str, Any], dict[str, np.ndarray]]] = []
-    pending = list(MAP_FRACTIONS)
-    resume = None
-    if restart is not None:
-        from . import restart as restarts
-
-        resume, shots = restarts.load(restart, model, cfg)
-        t = resume["t"]
-        pending = [f for f in MAP_FRACTIONS if t < f - 1e-9]
-        log(f"restarting from step {len(resume['steps'])} (load factor {t:.4g}) of {restart}")
-    series = Series(model, probes, out.tmp / SERIES_FILE) if out is not None else None
-
-    def on_accept(state: dict[str, Any]) -> None:
-        from . import restart as restarts
-
-        restarts.save(out.path / outputs.RESTART_DIR, model, cfg, state, shots)
-        restarts.stop_hook(len(state["steps"]))
-
-    def on_step(record: dict[str, Any]) -> None:
-        if series is not None:
-            series.write(record["load_factor"])
-        if out is not None and pending and record["load_factor"] >= pending[0] - 1e-9:
-            while pending and record["load_factor"] >= pending[0] - 1e-9:
-                pending.pop(0)
-            shot = snapshot(model, probes.gamma)
-            shots.append((record, shot))
-
-    try:
-        result = solve(
-            model,
-            petsc_options=petsc_options,
-            log=log,
-            on_step=on_step,
-            probes=probes,
-            resume=resume,
-            on_accept=on_accept if out is not None else None,
-        )
-    except KeyboardInterrupt:
-        folder = out.path if out is not None else None
-        if folder is not None and comm.rank == 0 and (folder / outputs.RESTART_DIR).is_dir():
-            print(
-                f"warpweft: the last completed step is in {folder / outputs.RESTART_DIR}; "
-                f"continue with --restart {folder}",
-                file=sys.stderr,
-                flush=True,
-            )
-        raise
-    except ConvergenceError as err:
-        err.model = model
-        raise
-    finally:
-        if series is not None:
-            series.close()
-    last = result.steps[-1]
-    summary: dict[str, Any] = {
-        "converged": True,
-        "kappa": [layer.knockdown for layer in model.layers],
-        "dofs": dofs,
-        "ranks": comm.size,
-        **outputs.summarise(model),
-        "outer_iterations": sum(s["outer_iterations"] for s in result.steps),
-        "newton_iterations": result.newton_iterations,
-        "step_cuts": result.cuts,
-        "steps": result.steps,
-        "force_displacement": [[s["displacement"], s["force"]["x"]] for s in result.steps],
-        "max_shear_angle_deg": last["max_shear_angle_deg"],
-        "locked_cells": last["locked_cells"],
-        "friction_dissipation": sum(s["dissipation_step"] for s in result.steps),
-    }
-    if probes.bias:
-        summary["central_shear_angle_deg"] = last["central_shear_angle_deg"]
-        summary["kinematic_shear_angle_deg"] = last["kinematic_shear_angle_deg"]
-    summary["parameters"] = cfg.data
-    if restart is not None:
-        summary["restarted_from"] = {"dir": str(restart), "step": len(resume["steps"])}
-    summary["wall_time_s"] = comm.allreduce(time.perf_counter() - t_start, op=MPI.MAX)
-    if out is not None and comm.rank == 0:
-        title = f"{cfg.name}: {cfg['plate']['length']:g} x {cfg['plate']['width']:g} mm"
-        plot_force_displacement(result.steps, out.tmp / FORCE_FIGURE, title=title)
-        plot_shear_maps(shots, out.tmp / MAPS_FIGURE, locking=fcfg["locking_angle"])
-        if probes.bias:
-            plot_central_angle(result.steps, out.tmp / CENTRAL_FIGURE, title=title)
-    if probes.bias:
-        kin = summary["kinematic_shear_angle_deg"]
-        log(
-            f"central shear angle {summary['central_shear_angle_deg']:.2f} deg; pin-jointed net "
-            + (f"{kin:.2f} deg" if kin is not None else "beyond its locking limit")
-        )
-    return Simulation(cfg=cfg, model=model, result=result, summary=summary)

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import itertools
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -160,10 +160,7 @@ class NewtonSolver:
         if self.atol is None:
             # Absolute tolerance scaled by the load: |F(u₀)| with u₀ the lifted boundary values.
             # A relative one would chase round-off after a warm start, where |F(u₀)| is tiny.
-            scale = self.residual_norm()
-            self.atol = max(self.atol_factor * scale, 1e-300)
-            rtol, _, stol, max_it = self.snes.getTolerances()
-            self.snes.setTolerances(atol=self.atol, rtol=rtol, stol=stol, max_it=max_it)
+            self.set_atol(max(self.atol_factor * self.residual_norm(), 1e-300))
         self.u.x.petsc_vec.copy(self.x)
         self.snes.solve(None, self.x)
         self.linear_iterations += self.snes.getLinearSolveIterations()
@@ -174,6 +171,13 @@ class NewtonSolver:
         if stalled and fnorm <= self.roundoff_floor():
             reason = CONVERGED_ROUNDOFF  # no descent left: the residual is round-off
         return self.snes.getIterationNumber(), reason, fnorm
+
+    def set_atol(self, atol: float) -> None:
+        """Newton's absolute tolerance on |F|, for this and the later solves (the other SNES
+        tolerances stay as they are)."""
+        self.atol = atol
+        rtol, _, stol, max_it = self.snes.getTolerances()
+        self.snes.setTolerances(atol=self.atol, rtol=rtol, stol=stol, max_it=max_it)
 
     def set_near_nullspace(self, space: PETSc.NullSpace) -> None:
         """The near-nullspace of the preconditioning matrix, for algebraic multigrid."""
@@ -315,9 +319,11 @@ def progress_monitor(
     every: float = 2.0,
 ) -> None:
     """Print Newton's progress inside a long solve: iteration, |F|, the norm of the step, the
-    Krylov iterations and the slip area (|ū| ≥ ε, as in summary.json), at most once per
-    ``every`` seconds (rank 0 decides, so that every rank takes part in the norms)."""
+    Krylov iterations and the slip area (the model's ``sliding()``, as in summary.json, if it
+    has one), at most once per ``every`` seconds (rank 0 decides, so that every rank takes part
+    in the norms)."""
     comm = model.mesh.comm
+    sliding = getattr(model, "sliding", None)
     state: dict[str, Any] = {"last": time.perf_counter(), "start": time.perf_counter()}
 
     def monitor(snes: PETSc.SNES, its: int, fnorm: float) -> None:
@@ -328,21 +334,21 @@ def progress_monitor(
         if not comm.bcast(now - state["last"] >= every, root=0):
             return
         state["last"] = now
-        if "slip" not in state:  # compiled on first use: short solves never pay for it
-            eps = model.params.eps
-            slides = ufl.conditional(ufl.ge(ufl.dot(model.slip, model.slip), eps**2), 1.0, 0.0)
-            state["slip"] = fem.form(slides * model.dx)
+        if "slip" not in state and sliding is not None:  # compiled on first use
+            dxf = model.dx_friction
+            state["slip"] = fem.form(sliding() * dxf)
             state["area"] = comm.allreduce(
-                fem.assemble_scalar(fem.form(fem.Constant(model.mesh, 1.0) * model.dx)),
-                op=MPI.SUM,
+                fem.assemble_scalar(fem.form(fem.Constant(model.mesh, 1.0) * dxf)), op=MPI.SUM
             )
-        newton._copy_in(snes.getSolution())
-        slip = comm.allreduce(fem.assemble_scalar(state["slip"]), op=MPI.SUM) / state["area"]
+        slip = ""
+        if sliding is not None:
+            newton._copy_in(snes.getSolution())
+            area = comm.allreduce(fem.assemble_scalar(state["slip"]), op=MPI.SUM) / state["area"]
+            slip = f", slip area {100 * area:.2f} %"
         step = snes.getSolutionUpdate().norm()
         log(
             f"  newton {its:3d}: |F| = {fnorm:.3e} (atol {newton.atol:.1e}), |du| = {step:.2e}, "
-            f"krylov {snes.getKSP().getIterationNumber()}, slip area {100 * slip:.2f} %, "
-            f"{now - state['start']:.0f} s"
+            f"krylov {snes.getKSP().getIterationNumber()}{slip}, {now - state['start']:.0f} s"
         )
 
     newton.snes.setMonitor(monitor)
@@ -369,14 +375,22 @@ class OuterResult:
 def outer_loop(
     model: TwoLayerModel,
     newton: NewtonSolver,
+    solver: Mapping[str, Any] | None = None,
     *,
-    tol: float,
-    max_outer: int,
+    tol: float | None = None,
+    max_outer: int | None = None,
     log: Callable[[str], None] = print,
     on_step: Callable[[int], None] | None = None,
 ) -> OuterResult:
     """The fixed point on the pressure of §5.2: p^{k+1} = p(u^k), until the relative change in
-    L² is below ``tol``.  Each solve is warm-started from the previous u."""
+    L² is below ``outer_tol``, in at most ``max_outer`` steps: the keys of ``solver`` (the
+    ``[solver]`` table of the case), unless ``tol`` or ``max_outer`` is given.  Each solve is
+    warm-started from the previous u; ``on_step(k)`` is called after outer step k."""
+    if tol is None or max_outer is None:
+        if solver is None:
+            raise TypeError("outer_loop needs the [solver] table, or tol and max_outer")
+        tol = solver["outer_tol"] if tol is None else tol
+        max_outer = solver["max_outer"] if max_outer is None else max_outer
     comm = model.mesh.comm
     p_new = fem.Function(model.p.function_space)
     change_form = fem.form((p_new - model.p) ** 2 * ufl.dx(domain=model.mesh))

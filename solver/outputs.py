@@ -14,6 +14,7 @@ import shutil
 import signal
 import tempfile
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -32,6 +33,8 @@ RESTART_DIR = "restart"  # a forming run's state after its last completed step (
 # VTX (ADIOS2) for ParaView, one file per element shared by its fields
 VTX_FILES = {"vector": "fields_vector.bp", "nodal": "fields_nodal.bp", "cell": "fields_cell.bp"}
 SERIES_FILE = "outer_iterations.xdmf"  # output.series = true: one time value per outer step
+# a stepped run's time series, one time value per load step (the load factor, or the stroke)
+STEP_SERIES_FILES = {"forming": "forming.xdmf", "draping": "draping.xdmf"}
 SUMMARY_FILE = "summary.json"
 FAILED_SUMMARY_FILE = "summary.FAILED.json"  # a run that did not converge: beside the results
 
@@ -574,19 +577,24 @@ def _signals_deferred():
 
 
 class SeriesWriter:
-    """The fields after each outer step k, at time value t = k, so that ParaView plays the
-    convergence of p.  Called with k by the outer loop; written collectively."""
+    """An XDMF time series for ParaView: ``writer(model, t)`` writes ``fields(model)`` (by
+    default :func:`fields`) at the time value t; collective.  As the driver's ``on_step`` it
+    writes the fields after each outer step k at t = k, so that ParaView plays the convergence
+    of p (output.series); a stepped run writes its load steps so, t the load factor."""
 
-    def __init__(self, path: Path) -> None:
+    def __init__(
+        self, path: Path, *, fields: Callable[[Any], list[fem.Function]] | None = None
+    ) -> None:
         self.path = path
+        self.fields = fields
         self.xdmf: io.XDMFFile | None = None
 
-    def __call__(self, model: TwoLayerModel, k: int) -> None:
+    def __call__(self, model, t: float) -> None:
         if self.xdmf is None:
             self.xdmf = io.XDMFFile(model.mesh.comm, self.path, "w")
             self.xdmf.write_mesh(model.mesh)
-        for f in fields(model):
-            self.xdmf.write_function(f, float(k))
+        for f in (self.fields or fields)(model):
+            self.xdmf.write_function(f, float(t))
 
     def close(self) -> None:
         if self.xdmf is not None:

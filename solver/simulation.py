@@ -5,27 +5,40 @@ This is the API that the command line, the demos and the tests share::
     from solver import config, simulation
     sim = simulation.run(config.load("paper-slip").with_overrides({"material.theta": 45.0}))
     sim.summary["slip_area_fraction"]
+
+One driver serves every kind of run, with one contract (:func:`run`) and one result
+(:class:`RunResult`):
+
+* **static** (``forming.steps = 0``): the paper's problem, solved once by the pressure loop of
+  §5.2 (or with p(u) inside Newton, ``contact.pressure = "coupled"``);
+* **stepped** (``forming.steps >= 1``): the load raised in steps by :func:`solve_steps`, each
+  step solved by the same pressure loop: forming at finite strains (:mod:`solver.forming`) and,
+  with ``draping.stroke > 0``, the blank formed in space over a punch (:mod:`solver.draping`).
+  Those modules supply the model and a :class:`Steps` object (what each step measures, writes
+  and reports); they do not import this one.
 """
 
 from __future__ import annotations
 
 import ctypes
 import functools
+import inspect
 import os
 import sys
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any
+from pathlib import Path
+from typing import Any, Protocol
 
 from mpi4py import MPI
 
-from . import linear, meshing, outputs, provenance
+from . import draping, forming, linear, meshing, outputs, provenance
 from .config import Config, InputError
 from .model import TwoLayerModel, refuse_rigid_motions
 from .nonlinear import (
     ConvergenceError,
     NewtonSolver,
-    OuterResult,
     PrimalDualNewtonSolver,
     SubstitutionSolver,
     coupled_solve,
@@ -35,21 +48,69 @@ from .nonlinear import (
 
 
 @dataclass
+class RunResult:
+    """What a run did.  ``history``: every outer step of the pressure loop in order (for a
+    stepped run, of every load step tried, a cut one's too); ``steps``: the accepted load steps
+    (none for a static run); ``cuts``: how often a load step was halved."""
+
+    converged: bool = False
+    history: list[dict[str, Any]] = field(default_factory=list)
+    steps: list[dict[str, Any]] = field(default_factory=list)
+    cuts: int = 0
+
+    @property
+    def newton_iterations(self) -> list[int]:
+        """The Newton iterations of each outer step."""
+        return [h["newton_iterations"] for h in self.history]
+
+
+@dataclass
 class Simulation:
-    """A solved case: the model (with u and p), the outer-loop record and the summary."""
+    """A solved case: the model (with u and p), what the driver did and the summary."""
 
     cfg: Config
-    model: TwoLayerModel
-    result: OuterResult
+    model: Any  # TwoLayerModel, forming.FormingModel or draping.DrapingModel
+    result: RunResult
     summary: dict[str, Any] = field(default_factory=dict)
 
 
-def _log(comm: MPI.Comm, quiet: bool):
+class Steps(Protocol):
+    """What a stepped run supplies to :func:`solve_steps` (:class:`forming.Steps`,
+    :class:`draping.Steps`): the model and its per-step measurements, files and summary."""
+
+    model: Any  # u, u_old, u_older, p, bcs, residual, jacobian, cfg, mesh, proportional,
+    # set_load(t), lift_boundary_values(), update_pressure(target), accept_step()
+    series_file: str  # the ParaView time series of the steps, in the output folder
+    restartable: bool  # whether --restart can continue it (solver/restart.py)
+    n_cells: int
+
+    def header(self, *, dofs: int, ranks: int) -> str: ...
+    def displacement(self, t: float) -> float: ...
+    def measure(self, t: float) -> dict[str, Any]: ...
+    def progress(self, record: dict[str, Any]) -> str: ...
+    def series_time(self, record: dict[str, Any]) -> float: ...
+    def series_fields(self) -> list[Any]: ...
+    def accepted(self, record: dict[str, Any], *, snapshots: bool) -> None: ...
+    def summary(self, result: RunResult) -> dict[str, Any]: ...
+    def figures(self, result: RunResult, folder: Path) -> None: ...
+    def report(self, summary: dict[str, Any]) -> str | None: ...
+
+
+def logger(comm: MPI.Comm, *, quiet: bool = False) -> Callable[[str], None]:
+    """``log(message)``: print on rank 0 (nothing if ``quiet``), flushed at once."""
+
     def log(message: str) -> None:
         if comm.rank == 0 and not quiet:
             print(message, flush=True)
 
     return log
+
+
+def kind(cfg: Config) -> str:
+    """ "static", "forming" (forming.steps >= 1) or "draping" (draping.stroke > 0)."""
+    if cfg["draping"]["stroke"] > 0:
+        return "draping"
+    return "forming" if cfg["forming"]["steps"] > 0 else "static"
 
 
 def build_model(
@@ -64,6 +125,44 @@ def build_model(
     return TwoLayerModel(mesh, cfg, body_forces=body_forces, **kwargs)
 
 
+# the model of each kind of run, and what its constructor takes besides (plate, cfg)
+_MODELS = {
+    "static": TwoLayerModel,
+    "forming": forming.FormingModel,
+    "draping": draping.DrapingModel,
+}
+
+
+def _refuse(
+    what: str, *, body_forces, model_options, initial, restart
+) -> None:  # one line each, before anything is built
+    """The options of :func:`run` that this kind of run cannot honour."""
+    takes = {
+        name
+        for name, p in inspect.signature(_MODELS[what].__init__).parameters.items()
+        if p.kind is p.KEYWORD_ONLY
+    }
+    model_name = _MODELS[what].__name__
+    if body_forces is not None and "body_forces" not in takes:
+        raise InputError(f"body_forces: {model_name} (a {what} run) takes no body forces")
+    for key in model_options:
+        if key not in takes - {"body_forces"}:
+            others = ", ".join(sorted(takes - {"body_forces"})) or "none"
+            raise InputError(
+                f"model_options {key!r}: {model_name} (a {what} run) does not take it "
+                f"(it takes: {others})"
+            )
+    if initial is not None and what != "static":
+        raise InputError(
+            f"initial: a {what} run starts from the natural state at load factor 0 "
+            "(an initial guess applies to the static problem only)"
+        )
+    if restart is not None and what != "forming":
+        raise InputError(
+            f"--restart continues a forming run (forming.steps >= 1) only, not a {what} run"
+        )
+
+
 def run(
     cfg: Config,
     *,
@@ -71,45 +170,115 @@ def run(
     petsc_options: dict[str, Any] | None = None,
     quiet: bool = False,
     body_forces=None,
-    on_step=None,
+    on_step: Callable[[Any, int], None] | None = None,
     plate=None,
     model_options: dict[str, Any] | None = None,
     out=None,
-    initial=None,
-    restart=None,
+    initial: Callable[[Any], None] | None = None,
+    restart: str | Path | None = None,
 ) -> Simulation:
-    """Solve ``cfg``; raises :class:`ConvergenceError` (with the history) when it fails.
+    """Solve ``cfg``, static or stepped; raises :class:`ConvergenceError` (with the history)
+    when it fails, and :class:`InputError` (one line) for an option this kind of run cannot
+    honour.
 
-    ``on_step(model, k)``, if given, is called after each outer step k (for example an
-    :class:`outputs.SeriesWriter`, for output.series).  A case with ``forming.steps >= 1`` goes
-    to the quasi-static driver of :mod:`solver.forming`, which writes its time series and
-    figures into ``out`` (an :class:`outputs.OutputDir`) if given, and continues from the
-    checkpoint in the folder ``restart`` if given.  ``initial(model)``, if given, sets the
-    initial guess (u, p) before the solve (adaptivity carries a coarser solution so)."""
-    if cfg["draping"]["stroke"] > 0:  # the blank formed in space over a punch
-        from . import draping
-
-        if restart is not None:
-            raise InputError("--restart continues a forming run (forming.steps >= 1) only")
-        sim = draping.run(cfg, comm=comm, petsc_options=petsc_options, quiet=quiet, out=out)
-        sim.summary = provenance.stamp(sim.summary, comm=comm)
-        return sim
-    if cfg["forming"]["steps"] > 0:
-        from . import forming
-
-        if cfg["solver"]["linear"] == "iterative":
-            raise InputError("solver.linear = 'iterative' is not available for forming runs")
-
-        sim = forming.run(
-            cfg, comm=comm, petsc_options=petsc_options, quiet=quiet, out=out, restart=restart
+    ``on_step(model, k)``, if given, is called after each outer step k = 1, 2, ... of the
+    pressure loop (numbered through all the load steps of a stepped run), for example an
+    :class:`outputs.SeriesWriter` for output.series.  ``plate``: the mesh to solve on.
+    ``body_forces`` and ``model_options``: keywords of the model's constructor (refused where
+    the model does not take them).  ``out`` (an :class:`outputs.OutputDir`) receives what the
+    run writes besides the fields: a stepped run's time series and figures, and after each
+    step its restart state; ``restart`` continues a forming run from the checkpoint in that
+    folder.  ``initial(model)``, for a static run, sets the initial guess (u, p) before the
+    solve (adaptivity carries a coarser solution so)."""
+    what = kind(cfg)
+    model_options = dict(model_options or {})
+    _refuse(
+        what, body_forces=body_forces, model_options=model_options, initial=initial, restart=restart
+    )
+    if what != "static" and cfg["solver"]["linear"] == "iterative":
+        raise InputError(f"solver.linear = 'iterative' is not available for {what} runs")
+    if what != "static" and cfg["solver"]["inner"] not in ("auto", "newton"):
+        raise InputError(
+            f"solver.inner = {cfg['solver']['inner']!r} is not available for {what} runs "
+            "(they use Newton on the full Jacobian)"
         )
-        sim.summary = provenance.stamp(sim.summary, comm=comm)
-        return sim
-    if restart is not None:
-        raise InputError("--restart continues a forming run (forming.steps >= 1) only")
+    log = logger(comm, quiet=quiet)
+    if what == "static":
+        sim = _run_static(
+            cfg,
+            comm=comm,
+            petsc_options=petsc_options,
+            quiet=quiet,
+            log=log,
+            body_forces=body_forces,
+            on_step=on_step,
+            plate=plate,
+            model_options=model_options,
+            initial=initial,
+        )
+    else:
+        t0 = time.perf_counter()
+        if what == "draping":
+            if cfg["forming"]["steps"] < 1:
+                raise InputError("draping needs forming.steps >= 1 (the punch stroke's load steps)")
+            steps: Steps = draping.Steps(draping.build_model(cfg, comm=comm, plate=plate))
+        else:
+            model = forming.build_model(
+                cfg, comm=comm, plate=plate, body_forces=body_forces, **model_options
+            )
+            refuse_rigid_motions(model)
+            steps = forming.Steps(model)
+        sim = run_steps(
+            steps,
+            petsc_options=petsc_options,
+            quiet=quiet,
+            on_step=on_step,
+            out=out,
+            restart=restart,
+            t_start=t0,
+        )
+    sim.summary = provenance.stamp(sim.summary, comm=comm)
+    return sim
+
+
+class _OptionCheck:
+    """Refuses PETSc options that no rank used, once, after the first solve (then PETSc has read
+    every option it will read)."""
+
+    def __init__(self, newton: NewtonSolver, options: dict[str, Any], comm: MPI.Comm) -> None:
+        self.newton, self.options, self.comm = newton, options, comm
+        self.checked = False
+
+    def __call__(self) -> None:
+        if not self.checked:
+            self.checked = True
+            unused = unused_petsc_options(self.newton.prefix, self.options) or []
+            unused = [k for k in unused if all(k in u for u in self.comm.allgather(unused))]
+            if unused:  # the same decision on every rank: unused on all of them
+                raise InputError(_unused_message(unused) + "; nothing written")
+
+    def warn(self) -> None:
+        """After a failed solve: the unused options as a warning (rank 0), if not yet checked."""
+        if not self.checked and self.comm.rank == 0:
+            unused = unused_petsc_options(self.newton.prefix, self.options)
+            if unused:
+                sys.stderr.write(f"warpweft: warning: {_unused_message(unused)}\n")
+
+
+def _run_static(
+    cfg: Config,
+    *,
+    comm: MPI.Comm,
+    petsc_options,
+    quiet: bool,
+    log,
+    body_forces,
+    on_step,
+    plate,
+    model_options,
+    initial,
+) -> Simulation:
     t0 = time.perf_counter()
-    log = _log(comm, quiet)
-    model_options = model_options or {}
     model = build_model(cfg, comm=comm, body_forces=body_forces, plate=plate, **model_options)
     refuse_rigid_motions(model)
     if initial is not None:
@@ -127,19 +296,10 @@ def run(
         progress_monitor(newton, model, log)
     comm.Barrier()
     setup_s = time.perf_counter() - t0
-    checked = False
-
-    def check_options() -> None:  # after a solve PETSc has read every option it will read
-        nonlocal checked
-        if not checked:
-            checked = True
-            unused = unused_petsc_options(newton.prefix, options) or []
-            unused = [k for k in unused if all(k in u for u in comm.allgather(unused))]
-            if unused:  # the same decision on every rank: unused on all of them
-                raise InputError(_unused_message(unused) + "; nothing written")
+    check = _OptionCheck(newton, options, comm)
 
     def step(k: int) -> None:
-        check_options()
+        check()
         if on_step is not None:
             on_step(model, k)
 
@@ -147,7 +307,7 @@ def run(
     try:
         if model.coupled:
             try:
-                result = coupled_solve(model, newton, log=log)
+                outer = coupled_solve(model, newton, log=log)
             except ConvergenceError as err:  # Φ is not convex: fall back to the outer loop
                 log(f"warpweft: {err}; falling back to the outer pressure loop")
                 fallback = str(err)
@@ -161,23 +321,14 @@ def run(
                     **model_options,
                 )
                 newton = inner_solver(model, outer_cfg, options=options)
+                check.newton = newton
                 if not quiet:
                     progress_monitor(newton, model, log)
         if not model.coupled:
-            result = outer_loop(
-                model,
-                newton,
-                tol=cfg["solver"]["outer_tol"],
-                max_outer=cfg["solver"]["max_outer"],
-                log=log,
-                on_step=step,
-            )
-        check_options()
+            outer = outer_loop(model, newton, cfg["solver"], log=log, on_step=step)
+        check()
     except ConvergenceError as err:
-        if not checked and comm.rank == 0:
-            unused = unused_petsc_options(newton.prefix, options)
-            if unused:
-                sys.stderr.write(f"warpweft: warning: {_unused_message(unused)}\n")
+        check.warn()
         err.model = model  # the last iterate, for --keep-failed
         raise
     finally:
@@ -191,6 +342,7 @@ def run(
         assembly_s = newton.assemble_time
         inner_name = type(newton).__name__
         newton.destroy()
+    result = RunResult(converged=outer.converged, history=outer.history)
     sim = Simulation(cfg=cfg, model=model, result=result)
     sim.summary = {
         "converged": result.converged,
@@ -215,8 +367,244 @@ def run(
         "inner_solver": inner_name,
         "peak_memory_mb": linear.peak_memory_mb(comm),
     }
-    sim.summary = provenance.stamp(sim.summary, comm=comm)
     return sim
+
+
+# --- stepped runs ---------------------------------------------------------------------------
+
+
+def run_steps(
+    steps: Steps,
+    *,
+    petsc_options: dict[str, Any] | None = None,
+    quiet: bool = False,
+    on_step: Callable[[Any, int], None] | None = None,
+    out=None,
+    restart: str | Path | None = None,
+    t_start: float | None = None,
+) -> Simulation:
+    """A stepped run of ``steps`` (its model built): :func:`solve_steps`, the time series of
+    the steps (``steps.series_file``), the restart state and the figures into ``out`` if
+    given, and the summary.  ``restart``: a run folder whose restart state to continue from."""
+    from . import restart as restarts
+
+    t_start = time.perf_counter() if t_start is None else t_start
+    model = steps.model
+    cfg = model.cfg
+    comm = model.mesh.comm
+    log = logger(comm, quiet=quiet)
+    dofs = model.V.dofmap.index_map.size_global * model.V.dofmap.index_map_bs
+    log(steps.header(dofs=dofs, ranks=comm.size))
+    resume = None
+    if restart is not None:
+        if not steps.restartable:
+            raise InputError("--restart continues a forming run (forming.steps >= 1) only")
+        resume, shots = restarts.load(restart, model, cfg)
+        steps.restore(shots, resume["t"])
+        log(
+            f"restarting from step {len(resume['steps'])} (load factor {resume['t']:.4g}) of "
+            f"{restart}"
+        )
+    _fault_hook(comm)
+    options = {**cfg["solver"]["petsc"], **(petsc_options or {})}
+    newton = NewtonSolver(model.residual, model.jacobian, model.u, model.bcs, options=options)
+    if not quiet:
+        progress_monitor(newton, model, log)
+    check = _OptionCheck(newton, options, comm)
+    series = (
+        outputs.SeriesWriter(out.tmp / steps.series_file, fields=lambda _: steps.series_fields())
+        if out is not None
+        else None
+    )
+
+    def on_outer(k: int) -> None:
+        check()
+        if on_step is not None:
+            on_step(model, k)
+
+    def on_accept(record: dict[str, Any], state: dict[str, Any]) -> None:
+        if series is not None:
+            series(model, steps.series_time(record))
+        steps.accepted(record, snapshots=out is not None)
+        if out is not None and steps.restartable:
+            restarts.save(out.path / outputs.RESTART_DIR, model, cfg, state, steps.shots)
+            restarts.stop_hook(len(state["steps"]))
+
+    try:
+        result = solve_steps(
+            steps, newton=newton, log=log, on_outer=on_outer, on_accept=on_accept, resume=resume
+        )
+        check()
+    except KeyboardInterrupt:
+        folder = out.path / outputs.RESTART_DIR if out is not None else None
+        if folder is not None and comm.rank == 0 and folder.is_dir():
+            print(
+                f"warpweft: the last completed step is in {folder}; "
+                f"continue with --restart {out.path}",
+                file=sys.stderr,
+                flush=True,
+            )
+        raise
+    except ConvergenceError as err:
+        check.warn()
+        err.model = model
+        raise
+    finally:
+        newton.destroy()
+        if series is not None:
+            series.close()
+    summary: dict[str, Any] = {
+        "converged": True,
+        "kappa": [layer.knockdown for layer in model.layers],
+        "dofs": dofs,
+        "ranks": comm.size,
+        **steps.summary(result),
+        "parameters": cfg.data,
+    }
+    if restart is not None:
+        summary["restarted_from"] = {"dir": str(restart), "step": len(resume["steps"])}
+    line = steps.report(summary)
+    if line:
+        log(line)
+    if out is not None:
+        steps.figures(result, out.tmp)
+    summary["wall_time_s"] = comm.allreduce(time.perf_counter() - t_start, op=MPI.MAX)
+    return Simulation(cfg=cfg, model=model, result=result, summary=summary)
+
+
+def _after(on_outer: Callable[[int], None], done: int, k: int) -> None:
+    on_outer(done + k)  # outer step k of this load step, after ``done`` earlier ones
+
+
+def solve_steps(
+    steps: Steps,
+    *,
+    newton: NewtonSolver | None = None,
+    petsc_options: dict[str, Any] | None = None,
+    log: Callable[[str], None] = print,
+    on_outer: Callable[[int], None] | None = None,
+    on_accept: Callable[[dict[str, Any], dict[str, Any]], None] | None = None,
+    resume: dict[str, Any] | None = None,
+) -> RunResult:
+    """Raise the load factor from 0 to 1 in ``forming.steps`` increments, cutting on failure.
+
+    Each step: the new boundary values, the predictor u = u_n + (Δt/Δt_prev)(u_n − u_{n−1})
+    (for proportional loading; u_n along a path), then the pressure loop of §5.2 (Newton on
+    the frozen-p problem, p ← p(u)).  A failed step is undone and retried with half the
+    increment; the increment grows back (doubling) up to 1/steps after each success.  Raises
+    :class:`ConvergenceError` when it would fall below ``forming.min_step``.
+
+    ``steps`` measures each accepted step (its record) and writes its progress line.
+    ``on_outer(k)`` is called after each outer step k (numbered through all the steps);
+    ``on_accept(record, state)`` after each accepted step, with the driver's state; ``resume``:
+    such a state, with the model's fields already restored: continue from there.  ``newton``:
+    the solver to use (its owner destroys it); by default one with the case's PETSc options
+    and ``petsc_options``.
+    """
+    model = steps.model
+    cfg = model.cfg
+    fcfg = cfg["forming"]
+    own = newton is None
+    if own:
+        options = {**cfg["solver"]["petsc"], **(petsc_options or {})}
+        newton = NewtonSolver(model.residual, model.jacobian, model.u, model.bcs, options=options)
+    result = RunResult()
+    dt_nominal = 1.0 / fcfg["steps"]
+    dt, dt_prev, t = dt_nominal, 0.0, 0.0
+    u, u_old, u_older = model.u.x.array, model.u_old.x.array, model.u_older.x.array
+    p_saved = model.p.x.array.copy()
+    warned = False
+    scale = 0.0
+    if resume is not None:
+        t, dt, dt_prev, scale = (resume[k] for k in ("t", "dt", "dt_prev", "scale"))
+        warned = resume["warned"]
+        result.steps = list(resume["steps"])
+        result.cuts = resume["cuts"]
+        result.history = list(resume.get("history", []))
+    try:
+        while t < 1.0 - 1e-12:
+            dt = min(dt, 1.0 - t)
+            t0 = time.perf_counter()
+            # The tolerance: atol_factor |F| at the last state lifted onto the new boundary
+            # values, a measure of an increment's load (not of the predictor's quality); the
+            # largest so far, so that a step that adds no load (a hold) has one too.
+            model.set_load(t + dt)
+            u[:] = u_old
+            model.lift_boundary_values()
+            scale = max(scale, newton.residual_norm())
+            newton.set_atol(cfg["solver"]["atol_factor"] * max(scale, 1e-300))
+            if dt_prev > 0 and model.proportional:  # a path need not continue as it went
+                u[:] = u_old + (dt / dt_prev) * (u_old - u_older)
+                model.u.x.scatter_forward()
+            done = len(result.history)
+            try:
+                outer = outer_loop(
+                    model,
+                    newton,
+                    cfg["solver"],
+                    log=lambda message: None,
+                    on_step=None if on_outer is None else functools.partial(_after, on_outer, done),
+                )
+            except ConvergenceError as err:
+                result.cuts += 1
+                result.history.extend(err.history)
+                u[:] = u_old
+                model.u.x.scatter_forward()
+                model.p.x.array[:] = p_saved
+                step = len(result.steps) + 1
+                if dt / 2 < fcfg["min_step"] * (1 - 1e-12):
+                    raise ConvergenceError(
+                        f"load step {step} (load factor {t + dt:.4g}) failed and its increment "
+                        f"cannot be cut below forming.min_step = {fcfg['min_step']:g}: {err}",
+                        [*result.steps, *err.history],
+                    ) from None
+                dt /= 2
+                log(f"step {step:3d}: {err}; cutting the increment to {dt:.4g}")
+                continue
+            result.history.extend(outer.history)
+            its = sum(outer.newton_iterations)
+            t += dt
+            record: dict[str, Any] = {
+                "step": len(result.steps) + 1,
+                "load_factor": t,
+                "displacement": steps.displacement(t),
+                "increment": dt,
+                "outer_iterations": len(outer.history),
+                "newton_iterations": its,
+                **steps.measure(t),
+            }
+            record["time_s"] = time.perf_counter() - t0
+            result.steps.append(record)
+            model.accept_step()
+            p_saved[:] = model.p.x.array
+            dt_prev = dt
+            log(steps.progress(record))
+            if record["locked_cells"] and not warned:
+                warned = True
+                log(
+                    f"warning: {record['locked_cells']} of {steps.n_cells} cells beyond the "
+                    f"locking angle {fcfg['locking_angle']:g} deg at step {record['step']} "
+                    "(field 'locked')"
+                )
+            dt = min(2.0 * dt, dt_nominal)
+            if on_accept is not None:
+                state = {
+                    "t": t,
+                    "dt": dt,
+                    "dt_prev": dt_prev,
+                    "scale": scale,
+                    "warned": warned,
+                    "steps": result.steps,
+                    "cuts": result.cuts,
+                    "newton_iterations": sum(result.newton_iterations),
+                    "history": result.history,
+                }
+                on_accept(record, state)
+    finally:
+        if own:
+            newton.destroy()
+    result.converged = True
+    return result
 
 
 def inner_solver(model: TwoLayerModel, cfg: Config, *, options: dict[str, Any]) -> NewtonSolver:

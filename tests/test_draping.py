@@ -18,7 +18,7 @@ from conftest import cli
 from dolfinx import fem, la
 from mpi4py import MPI
 
-from solver import config, draping, forming, meshing
+from solver import config, draping, forming, meshing, simulation
 
 
 def _plate(cfg, comm):
@@ -63,9 +63,9 @@ def test_flat_limit_equals_in_plane_forming(comm):
     )
     plate = _plate(cfg, comm)
     flat = forming.FormingModel(plate, cfg)
-    a = forming.solve(flat, log=_quiet)
+    a = simulation.solve_steps(forming.Steps(flat), log=_quiet)
     space = draping.DrapingModel(plate, cfg)
-    b = forming.solve(space, log=_quiet, probes=draping.Probes(space), progress=str)
+    b = simulation.solve_steps(draping.Steps(space), log=_quiet)
     assert max(s["slip_fraction"] for s in a.steps) > 0.05  # friction is really at work
     scale = max(np.max(np.abs(_component(flat, flat.u1[0], comm))), 1.0)
     for k in range(2):
@@ -138,11 +138,17 @@ def test_rigid_motion_is_stress_and_slip_free(comm):
     assert rigid_residual < 1e-10 * residual_norm()  # round-off: ε_mach times the stiffness
 
 
+def _drape(cfg, comm):
+    """The draping run of ``cfg`` (no pin-jointed net), quietly."""
+    steps = draping.Steps(draping.build_model(cfg, comm=comm), kinematics=False)
+    return simulation.run_steps(steps, quiet=True)
+
+
 @pytest.fixture(scope="module")
 def hemisphere_run():
     cfg = _hemisphere()
     comm = MPI.COMM_WORLD
-    sim = draping.run(cfg, comm=comm, quiet=True, kinematics=False)
+    sim = _drape(cfg, comm)
     return cfg, sim
 
 
@@ -193,7 +199,7 @@ def test_stabilisation_share_is_below_one_percent(hemisphere_run):
 def test_parallel_equals_serial(comm, hemisphere_run):
     """The run on all ranks gives the serial run's punch forces and shear angles."""
     cfg, sim = hemisphere_run
-    alone = draping.run(cfg, comm=MPI.COMM_SELF, quiet=True, kinematics=False)
+    alone = _drape(cfg, MPI.COMM_SELF)
     a, b = sim.summary["draping"], alone.summary["draping"]
     assert a["punch_force_N"] == pytest.approx(b["punch_force_N"], rel=1e-7)
     for key in ("max_shear_angle_deg", "shear_angle_at_probe_deg"):

@@ -21,6 +21,11 @@ from solver import config, forming, meshing, simulation
 from solver.model import elastic_energy_density
 
 
+def _solve(model):
+    """The load steps of a forming model, quietly (simulation.solve_steps)."""
+    return simulation.solve_steps(forming.Steps(model), log=lambda m: None)
+
+
 def _plate(cfg, comm):
     p = cfg["plate"]
     return meshing.build(
@@ -71,7 +76,7 @@ def test_small_load_equals_linear_model(comm, theta):
         )
         linear = simulation.run(cfg, comm=comm, plate=plate, quiet=True).model
         finite = forming.build_model(cfg.with_overrides({"forming.steps": 1}), plate=plate)
-        forming.solve(finite, log=lambda m: None)
+        _solve(finite)
         diff = _norm(comm, _owned(finite) - _owned(linear))
         differences.append((diff, _norm(comm, _owned(linear))))
     (e1, size1), (e2, size2) = differences
@@ -101,7 +106,7 @@ def test_rigid_rotation_is_stress_and_slip_free(comm):
         return np.vstack([(c - 1) * X - s * Y, s * X + (c - 1) * Y])
 
     model = forming.build_model(cfg, comm=comm, path=rotation)
-    result = forming.solve(model, log=lambda m: None)
+    result = _solve(model)
     last = result.steps[-1]
     # the exact motion, interpolated: the solution must be it
     exact = fem.Function(model.V)
@@ -141,8 +146,10 @@ def test_holding_the_load_changes_nothing(comm):
 
     model = forming.build_model(cfg, comm=comm, path=pull_then_hold)
     states = []
-    result = forming.solve(
-        model, log=lambda m: None, on_step=lambda r: states.append(_owned(model).copy())
+    result = simulation.solve_steps(
+        forming.Steps(model),
+        log=lambda m: None,
+        on_accept=lambda record, state: states.append(_owned(model).copy()),
     )
     t = [s["load_factor"] for s in result.steps]
     end = next(i for i, ti in enumerate(t) if ti >= 0.5 - 1e-12)  # the pull is complete
@@ -200,7 +207,7 @@ def test_central_shear_angle_matches_kinematics(comm, length, nx):
         }
     )
     model = forming.build_model(cfg, comm=comm)
-    result = forming.solve(model, log=lambda m: None)
+    result = _solve(model)
     for s in result.steps:
         assert s["slip_fraction"] == 0.0  # the crossovers are pinned
         kin = s["kinematic_shear_angle_deg"]
@@ -216,7 +223,7 @@ def test_load_step_convergence(comm):
     runs = {}
     for steps in (8, 16, 32, 64):
         model = forming.build_model(cfg.with_overrides({"forming.steps": steps}), plate=plate)
-        result = forming.solve(model, log=lambda m: None)
+        result = _solve(model)
         runs[steps] = (_owned(model).copy(), result.steps)
     reference, ref_steps = runs[64]
     assert ref_steps[-1]["slip_fraction"] > 0.05  # friction is active: the path matters
@@ -232,8 +239,8 @@ def test_load_step_convergence(comm):
 def test_parallel_equals_serial(comm):
     """The run on all ranks gives the serial run's forces and angles (each rank redoes it alone)."""
     cfg = _bias(**{"plate.nx": 12, "plate.ny": 6, "forming.steps": 4})
-    here = forming.solve(forming.build_model(cfg, comm=comm), log=lambda m: None)
-    alone = forming.solve(forming.build_model(cfg, comm=MPI.COMM_SELF), log=lambda m: None)
+    here = _solve(forming.build_model(cfg, comm=comm))
+    alone = _solve(forming.build_model(cfg, comm=MPI.COMM_SELF))
     for a, b in zip(here.steps, alone.steps, strict=True):
         assert a["force"]["x"] == pytest.approx(b["force"]["x"], rel=1e-7)
         assert a["central_shear_angle_deg"] == pytest.approx(b["central_shear_angle_deg"], rel=1e-7)

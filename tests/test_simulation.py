@@ -1,5 +1,6 @@
-"""A case end to end (solver/simulation.py) when things go wrong: solver failure, interrupted runs, a fault on one rank, reproducible
-summaries, ``--version``.
+"""A case end to end (solver/simulation.py) when things go wrong: solver failure, interrupted
+runs, a fault on one rank, reproducible summaries, ``--version``; the options every kind of run
+honours or refuses.
 
 All of these start ``python3 -m solver`` (or mpirun) in subprocesses: ``serial_only``.
 """
