@@ -212,10 +212,7 @@ def run(
     cfg = prepare(cfg, tol=tol, max_dofs=max_dofs, quiet=True)
     t0 = time.perf_counter()
 
-    def log(message: str) -> None:
-        if comm.rank == 0 and not quiet:
-            print(message, flush=True)
-
+    log = simulation.logger(comm, quiet=quiet)
     plate = meshing.from_config(cfg["plate"], comm=comm)
     levels: list[dict[str, Any]] = []
     initial = None

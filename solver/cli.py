@@ -648,7 +648,7 @@ def cmd_converge(args: argparse.Namespace, extra: list[str]) -> int:
     """The case on meshes halving h (solver/convergence.py); files as in run, atomically."""
     from mpi4py import MPI
 
-    from . import config, convergence, figures, outputs, plan
+    from . import config, convergence, figures, outputs, plan, simulation
     from .nonlinear import ConvergenceError
 
     comm = MPI.COMM_WORLD
@@ -661,10 +661,7 @@ def cmd_converge(args: argparse.Namespace, extra: list[str]) -> int:
     except config.InputError as err:
         return _fail(str(err), EXIT_INPUT) if comm.rank == 0 else EXIT_INPUT
 
-    def log(message: str) -> None:
-        if comm.rank == 0 and not args.quiet:
-            print(message, flush=True)
-
+    log = simulation.logger(comm, quiet=args.quiet)
     log(
         f"warpweft converge: case {cfg.name}, {args.levels} meshes from "
         f"{cfg['plate']['nx']} x {cfg['plate']['ny']}, {comm.size} rank(s)"

@@ -129,17 +129,13 @@ class Gathered:
     eps: float
     clamped: np.ndarray  # node indices on x = 0
     loaded: np.ndarray  # node indices on x = L
+    sliding: np.ndarray | None = None  # (n,) 1 where the layers slide (model.sliding()), else 0
     slip_area: float = 0.0  # slip_area_fraction of summary.json (area, at quadrature points)
 
     @property
     def slip(self) -> np.ndarray:
         """|u¹ − u²| at the nodes."""
         return np.linalg.norm(self.u1 - self.u2, axis=1)
-
-    @property
-    def sliding(self) -> np.ndarray:
-        """1 where |u¹ − u²| ≥ ε (the slip indicator of fields.xdmf), else 0."""
-        return (self.slip >= self.eps).astype(float)
 
     @property
     def cell_type(self) -> int:
@@ -157,6 +153,7 @@ class Gathered:
 
 def gather(model) -> Gathered | None:
     """Collect the solution of ``model`` on rank 0 (None on the other ranks)."""
+    import ufl
     from dolfinx import plot
 
     from .outputs import interpolate, shear_angle_field, slip_area_fraction
@@ -165,6 +162,8 @@ def gather(model) -> Gathered | None:
     W, Q = model.W, model.p.function_space
     u1 = interpolate(W, model.u1, "u1")
     u2 = interpolate(W, model.u2, "u2")
+    # the stick/slip test of the model (the indicator of fields.xdmf), on u's nodes
+    sliding = interpolate(W, ufl.as_vector([model.sliding(), 0.0]), "sliding")
     phi = shear_angle_field(model)
     topology, _, x = plot.vtk_mesh(W)  # owned cells, VTK node order, local node numbers
     imap = W.dofmap.index_map
@@ -179,6 +178,7 @@ def gather(model) -> Gathered | None:
         x[:n_owned, :2],
         u1.x.array.reshape(-1, 2)[:n_owned],
         u2.x.array.reshape(-1, 2)[:n_owned],
+        sliding.x.array.reshape(-1, 2)[:n_owned, 0],
         gid[local_cells],
         model.p.x.array[cell_dofs],
         phi.x.array[cell_dofs],
@@ -187,17 +187,17 @@ def gather(model) -> Gathered | None:
     parts = comm.gather(mine, root=0)
     if comm.rank != 0:
         return None
-    ids, xs, a1, a2, cells, p, ph = (np.concatenate(c) for c in zip(*parts, strict=True))
+    ids, xs, a1, a2, sl, cells, p, ph = (np.concatenate(c) for c in zip(*parts, strict=True))
     n = imap.size_global
-    points, v1, v2 = np.empty((n, 2)), np.empty((n, 2)), np.empty((n, 2))
-    points[ids], v1[ids], v2[ids] = xs, a1, a2
+    points, v1, v2, slides = np.empty((n, 2)), np.empty((n, 2)), np.empty((n, 2)), np.empty(n)
+    points[ids], v1[ids], v2[ids], slides[ids] = xs, a1, a2, sl
     # canonical order: nodes by (y, x), cells by their centres
     size = np.ptp(points, axis=0).max()
     key = np.round(points / size, 9)
     order = np.lexsort((key[:, 0], key[:, 1]))
     rank_of = np.empty(n, dtype=np.int64)
     rank_of[order] = np.arange(n)
-    points, v1, v2 = points[order], v1[order], v2[order]
+    points, v1, v2, slides = points[order], v1[order], v2[order], slides[order]
     cells = rank_of[cells]
     centre = np.round(points[cells].mean(axis=1) / size, 9)
     corder = np.lexsort((centre[:, 0], centre[:, 1]))
@@ -217,6 +217,7 @@ def gather(model) -> Gathered | None:
         eps=float(prm.eps.value),
         clamped=np.flatnonzero(np.abs(points[:, 0] - xmin) < tol),
         loaded=np.flatnonzero(np.abs(points[:, 0] - xmax) < tol),
+        sliding=slides,
         slip_area=slip_area,
     )
 
@@ -790,11 +791,11 @@ def gallery(
 
     One model serves every solve: θ and η are fem.Constant, so nothing is re-meshed or
     recompiled.  paper and paper-slip differ in η (and their default θ) only (checked)."""
-    from . import config, outputs, studies
+    from . import config, outputs, simulation, studies
 
     cfgs = {tag: config.load(name).with_overrides(overrides or {}) for tag, name in CASES.items()}
     _check_same_but_eta(cfgs["paper"].data, cfgs["slip"].data)
-    log = (lambda m: None) if quiet or comm.rank else (lambda m: print(m, flush=True))
+    log = simulation.logger(comm, quiet=quiet)
     folder = outputs.OutputDir(out, comm)
     record: dict[str, Any] = {"pictures": {}, "cases": {}}
     try:

@@ -238,7 +238,8 @@ FIELD_UNITS = {
     "u1": "mm, layer 1 (weft) displacement",
     "u2": "mm, layer 2 (warp) displacement",
     "slip": "mm, the slip vector u1 - u2",
-    "sliding": "1 where the layers slide (|u1 - u2| >= eps at the node), 0 where they stick",
+    "sliding": "1 where the layers slide (the model's stick/slip test at the node), 0 where "
+    "they stick",
     "p": "MPa, the contact pressure",
     "shear_angle": "degrees, the shear angle phi between the layers' fibres (per cell)",
     "sigma_T": "MPa, the friction traction on layer 1",
@@ -247,18 +248,22 @@ FIELD_UNITS = {
 
 def fields(model: TwoLayerModel) -> list[fem.Function]:
     """The fields written for ParaView and the checkpoint, named as in :data:`FIELD_UNITS`."""
-    prm = model.params
     u1 = interpolate(model.W, model.u1, "u1")
     u2 = interpolate(model.W, model.u2, "u2")
     bar = interpolate(model.W, model.slip, "slip")
-    indicator = fem.Function(model.N, name="sliding")
-    nodal = np.linalg.norm(bar.x.array.reshape(-1, 2), axis=1)
-    indicator.x.array[:] = (nodal >= prm.eps.value).astype(float)
+    indicator = interpolate(model.N, model.sliding(), "sliding")
     p = model.p.copy()
     p.name = "p"
     phi = shear_angle_field(model)
     traction = interpolate(model.W, model.coulomb_traction(), "sigma_T")
     return [u1, u2, bar, indicator, p, phi, traction]
+
+
+def solution_fields(model) -> list[fem.Function]:
+    """The fields of ``model`` for ParaView: its own ``output_fields()`` (a model in space has
+    them), else :func:`fields`."""
+    own = getattr(model, "output_fields", None)
+    return own() if own is not None else fields(model)
 
 
 # --- writing, atomically ----------------------------------------------------------------------
@@ -578,9 +583,9 @@ def _signals_deferred():
 
 class SeriesWriter:
     """An XDMF time series for ParaView: ``writer(model, t)`` writes ``fields(model)`` (by
-    default :func:`fields`) at the time value t; collective.  As the driver's ``on_step`` it
-    writes the fields after each outer step k at t = k, so that ParaView plays the convergence
-    of p (output.series); a stepped run writes its load steps so, t the load factor."""
+    default :func:`solution_fields`) at the time value t; collective.  As the driver's
+    ``on_step`` it writes the fields after each outer step k at t = k, so that ParaView plays
+    the convergence of p (output.series); a stepped run writes its load steps so."""
 
     def __init__(
         self, path: Path, *, fields: Callable[[Any], list[fem.Function]] | None = None
@@ -593,7 +598,7 @@ class SeriesWriter:
         if self.xdmf is None:
             self.xdmf = io.XDMFFile(model.mesh.comm, self.path, "w")
             self.xdmf.write_mesh(model.mesh)
-        for f in (self.fields or fields)(model):
+        for f in (self.fields or solution_fields)(model):
             self.xdmf.write_function(f, float(t))
 
     def close(self) -> None:

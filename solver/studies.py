@@ -6,8 +6,7 @@ not depend on the order of the study.
 
 When Newton's line search on the |F| merit fails, the solve is repeated with the energy Π(u) as
 the merit (SNES objective): for frozen p the reduced problem minimises a convex energy, and at
-small ε the |F| merit stalls where Π still decreases (measured on the paper mesh, θ = 30°,
-η = 1.87: with |F| alone Newton fails at ε = 1e-6; with the fallback it converges to 1e-7).
+small ε the |F| merit stalls where Π still decreases (demos/eps_study.py shows where).
 """
 
 from __future__ import annotations
@@ -43,7 +42,7 @@ class Sweep:
     ) -> None:
         self.cfg = cfg
         self.comm = comm
-        self.quiet = quiet
+        self.log = simulation.logger(comm, quiet=quiet)
         self.model = simulation.build_model(cfg, comm=comm)
         model = self.model
         options = {**STUDY_PETSC, **cfg["solver"]["petsc"], **(petsc_options or {})}
@@ -55,16 +54,10 @@ class Sweep:
                 model.bcs,
                 options=options,
                 atol_factor=cfg["solver"]["atol_factor"],
+                objective=objective,  # the second line search descends Π(u)
             )
-            for _ in range(2)
+            for objective in (None, fem.form(model.energy))
         ]
-        energy = fem.form(model.energy)
-
-        def objective(snes, x) -> float:  # Π(u), the merit of the second line search
-            newtons[1]._copy_in(x)
-            return comm.allreduce(fem.assemble_scalar(energy), op=MPI.SUM)
-
-        newtons[1].snes.setObjective(objective)
         self.newton = _Fallback(*newtons)
         self.solves = 0
         self.theta = float(cfg["material"]["theta"])
@@ -77,10 +70,6 @@ class Sweep:
 
     def close(self) -> None:
         self.newton.destroy()
-
-    def _log(self, message: str) -> None:
-        if self.comm.rank == 0 and not self.quiet:
-            print(message, flush=True)
 
     def solve(
         self,
@@ -99,7 +88,9 @@ class Sweep:
         for constant, value in ((prm.eta, eta), (prm.mu, mu), (prm.eps, eps)):
             if value is not None:
                 constant.value = value
-        result = self._outer()
+        self.model.u.x.array[:] = 0.0
+        self.model.p.x.array[:] = prm.eta.value  # p¹ = η
+        result = outer_loop(self.model, self.newton, self.cfg["solver"], log=lambda _: None)
         self.solves += 1
         summary = outputs.summarise(self.model)
         row = {
@@ -112,25 +103,13 @@ class Sweep:
             "reaction_x": summary["reaction_right"]["x"],
             **summary,
         }
-        self._log(
+        self.log(
             f"  theta = {row['theta']:4g} deg, eta = {row['eta']:<9.4g} MPa, "
             f"eps = {row['eps']:.0e} mm: slip area {100 * row['slip_area_fraction']:6.2f} %, "
             f"dissipation {row['friction_dissipation']:.4g} N mm, Rx = {row['reaction_x']:.6g} N"
             f"  ({len(result.history)} outer, {sum(result.newton_iterations)} Newton steps)"
         )
         return row
-
-    def _outer(self):
-        self.model.u.x.array[:] = 0.0
-        self.model.p.x.array[:] = self.model.params.eta.value  # p¹ = η
-        solver = self.cfg["solver"]
-        return outer_loop(
-            self.model,
-            self.newton,
-            tol=solver["outer_tol"],
-            max_outer=solver["max_outer"],
-            log=lambda _: None,
-        )
 
 
 class _Fallback:
@@ -162,11 +141,7 @@ class _Fallback:
         u.x.array[:] = start
         u.x.scatter_forward()
         if self.energy.atol is None:  # the same absolute tolerance as the first solver's
-            self.energy.atol = self.plain.atol
-            rtol, _, stol, max_it = self.energy.snes.getTolerances()
-            self.energy.snes.setTolerances(
-                atol=self.plain.atol, rtol=rtol, stol=stol, max_it=max_it
-            )
+            self.energy.set_atol(self.plain.atol)
         self.last = self.energy
         more, reason, fnorm = self.energy.solve()
         return its + more, reason, fnorm

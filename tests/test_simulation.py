@@ -295,6 +295,96 @@ def test_serial_equals_two_ranks(summaries) -> None:
     assert compared >= 10  # the figures of merit were all there
 
 
+# --- one driver: every option honoured or refused ----------------------------------------------
+
+FORMING = ("bias-extension", "--nx", "8", "--ny", "4", "--steps", "3", "--quiet")
+
+
+def _times(xdmf: Path) -> list[float]:
+    """The distinct time values of an XDMF time series, in order."""
+    import re
+
+    values = re.findall(r'<Time Value="([^"]+)"', xdmf.read_text())
+    return sorted({float(v) for v in values})
+
+
+@pytest.mark.parametrize("np", [1, 2])
+def test_series_of_a_forming_run(np: int, tmp_path: Path) -> None:
+    """--series on a forming run writes outer_iterations.xdmf: one time value per outer step,
+    numbered through all load steps (k = 1, 2, ...), each with the solution's fields; the
+    series of the load steps (forming.xdmf) has one time per step, as without --series."""
+    out = tmp_path / "out"
+    proc = cli("run", *FORMING, "--series", "--np", str(np), "--out", str(out))
+    assert proc.returncode == 0, proc.stderr
+    summary = json.loads((out / "summary.json").read_text())
+    outer = summary["outer_iterations"]
+    assert outer >= len(summary["steps"]) == 3
+    assert _times(out / outputs.SERIES_FILE) == [float(k) for k in range(1, outer + 1)]
+    text = (out / outputs.SERIES_FILE).read_text()
+    for name in outputs.FIELD_UNITS:
+        assert f'Attribute Name="{name}"' in text, name
+    steps = [s["load_factor"] for s in summary["steps"]]
+    assert _times(out / outputs.STEP_SERIES_FILES["forming"]) == pytest.approx(steps)
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (("paper", "--restart", "results/none"), "--restart continues a forming run"),
+        (
+            ("bias-extension", "--steps", "2", "--inner", "substitution"),
+            "solver.inner = 'substitution' is not available for forming runs",
+        ),
+    ],
+)
+def test_refused_option_is_one_line_exit_2(args, message, tmp_path: Path) -> None:
+    """An option this kind of run cannot honour: one line naming it, exit 2, nothing written."""
+    out = tmp_path / "out"
+    proc = cli("run", *args, "--nx", "8", "--ny", "4", "--out", str(out))
+    assert proc.returncode == 2, proc.stderr
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and message in lines[0], proc.stderr
+    assert not out.exists() or not os.listdir(out)
+
+
+def test_run_refuses_what_a_kind_cannot_honour() -> None:
+    """simulation.run names the option and the reason (InputError) before building anything."""
+    from solver import config, simulation
+    from solver.config import InputError
+
+    bias = config.load("bias-extension").with_overrides({"plate.nx": 8, "plate.ny": 4})
+    drape = config.load("hemisphere")
+    refused = [
+        (bias, {"initial": lambda model: None}, "initial: a forming run starts"),
+        (bias, {"model_options": {"boundary_values": None}}, "model_options 'boundary_values'"),
+        (drape, {"body_forces": (None, None)}, "body_forces: DrapingModel"),
+        (drape, {"restart": "anywhere"}, "--restart continues a forming run"),
+    ]
+    for cfg, options, message in refused:
+        with pytest.raises(InputError, match=message.replace("(", r"\(")) as err:
+            simulation.run(cfg, quiet=True, **options)
+        assert "\n" not in str(err.value)
+
+
+def test_on_step_counts_the_outer_steps_of_a_forming_run() -> None:
+    """on_step(model, k) is called after every outer step of every load step, k = 1, 2, ...;
+    the result is the one RunResult type, its history those outer steps."""
+    from solver import config, forming, simulation
+
+    cfg = config.load("bias-extension").with_overrides(
+        {"plate.nx": 8, "plate.ny": 4, "forming.steps": 2}
+    )
+    calls = []
+    sim = simulation.run(cfg, quiet=True, on_step=lambda model, k: calls.append((model, k)))
+    assert isinstance(sim.result, simulation.RunResult)
+    assert isinstance(sim.model, forming.FormingModel)
+    assert [k for _, k in calls] == list(range(1, len(sim.result.history) + 1))
+    assert all(model is sim.model for model, _ in calls)
+    assert len(sim.result.steps) == 2 and sim.summary["steps"] == sim.result.steps
+    assert sim.summary["newton_iterations"] == sum(sim.result.newton_iterations)
+    assert sim.summary["outer_iterations"] == len(sim.result.history)  # no step was cut
+
+
 # --- container ---------------------------------------------------------------------------------
 
 
