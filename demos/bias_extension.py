@@ -77,7 +77,7 @@ from pathlib import Path
 
 from mpi4py import MPI
 
-from solver import config, forming, outputs, simulation
+from solver import config, forming, postprocess, results, simulation
 
 comm = MPI.COMM_WORLD
 CI = bool(os.environ.get("CI"))
@@ -94,10 +94,10 @@ def say(*text) -> None:
 
 def run(cfg: config.Config, folder: Path) -> dict:
     """The case end to end, as `warpweft run` does it: time series, figures, summary.json."""
-    out = outputs.OutputDir(folder, comm)
+    out = results.OutputDir(folder, comm)
     sim = simulation.run(cfg, comm=comm, out=out)
-    out.write_fields(outputs.fields(sim.model), sim.model.mesh)
-    out.write_json(outputs.SUMMARY_FILE, sim.summary)
+    out.write_fields(postprocess.fields(sim.model), sim.model.mesh)
+    out.write_json(results.SUMMARY_FILE, sim.summary)
     out.commit()
     return sim.summary
 

@@ -36,7 +36,7 @@ from pathlib import Path
 
 from mpi4py import MPI
 
-from solver import config, figures, outputs, studies
+from solver import config, figures, results, studies
 
 comm = MPI.COMM_WORLD
 CI = bool(os.environ.get("CI"))
@@ -68,7 +68,7 @@ def say(*text) -> None:
 # the merit function, which for the convex reduced problem keeps decreasing.
 
 # +
-folder = outputs.OutputDir(args.out, comm)
+folder = results.OutputDir(args.out, comm)
 sweep = studies.Sweep(cfg, comm=comm, quiet=False)
 rows = studies.eps_study(sweep, THETAS, EPSS)
 sweep.close()

@@ -42,7 +42,7 @@ from pathlib import Path
 import numpy as np
 from mpi4py import MPI
 
-from solver import config, figures, outputs, studies
+from solver import config, figures, results, studies
 
 comm = MPI.COMM_WORLD
 CI = bool(os.environ.get("CI"))
@@ -73,7 +73,7 @@ def say(*text) -> None:
 # of the forms (`studies.Sweep`).  Every solve starts from $\mathbf u = 0$ and $p^1 = \eta$.
 
 # +
-folder = outputs.OutputDir(args.out, comm)
+folder = results.OutputDir(args.out, comm)
 sweep = studies.Sweep(cfg, comm=comm, quiet=False)
 rows = studies.eta_study(sweep, THETAS, ETAS)
 # -

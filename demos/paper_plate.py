@@ -37,7 +37,7 @@ import ufl
 from dolfinx import default_scalar_type, fem
 from mpi4py import MPI
 
-from solver import config, figures, materials, meshing, nonlinear, outputs, simulation
+from solver import config, figures, materials, meshing, nonlinear, postprocess, results, simulation
 from solver.model import contact_pressure, rho_eps, strain
 
 comm = MPI.COMM_WORLD
@@ -282,9 +282,9 @@ for theta_deg in THETAS:
     for tag, name in CASES.items():
         case = config.load(name).with_overrides({"material.theta": theta_deg, **SMALL})
         sim = simulation.run(case, comm=comm, quiet=True)
-        folder = outputs.OutputDir(Path(args.out) / f"theta{theta_deg:g}_{tag}", comm)
-        folder.write_fields(outputs.fields(sim.model), sim.model.mesh)
-        folder.write_json(outputs.SUMMARY_FILE, sim.summary)
+        folder = results.OutputDir(Path(args.out) / f"theta{theta_deg:g}_{tag}", comm)
+        folder.write_fields(postprocess.fields(sim.model), sim.model.mesh)
+        folder.write_json(results.SUMMARY_FILE, sim.summary)
         folder.commit()
         figures.render(
             sim.model, Path(args.out), tag=f"theta{theta_deg:g}_{tag}", case=name, mesh=not rows

@@ -12,7 +12,7 @@
 # variational inequality (18) it set out to solve.  This demo does, in six parts; each prints
 # a markdown table (run it with `./warpweft demo verification [--np 2]`, about two minutes on
 # two cores).  The closed forms of parts 4 and 5 are in `solver/reference.py`; the tests
-# `tests/test_outputs.py`, `test_exact.py` and `test_reference.py` assert the
+# `tests/test_postprocess.py`, `test_exact.py` and `test_reference.py` assert the
 # same properties on smaller meshes.
 
 # +
@@ -26,7 +26,7 @@ import ufl
 from dolfinx import fem
 from mpi4py import MPI
 
-from solver import config, nonlinear, outputs, simulation
+from solver import config, nonlinear, postprocess, simulation
 from solver.model import TwoLayerModel
 from solver.reference import (
     PULL_OUT_DISPLACEMENT,
@@ -138,7 +138,7 @@ for k in range(2, 9):
         reg.u.sub(i).interpolate(exact.model.u.sub(i))
     reg.p.interpolate(exact.model.p)
     r = nonlinear.outer_loop(reg, newton, tol=1e-12, max_outer=30, log=lambda _: None)
-    sr = outputs.summarise(reg)
+    sr = postprocess.summarise(reg)
     err = l2(dist) / size_u
     rate = "" if previous is None else f"{math.log10(previous / err):.2f}"
     previous = err
@@ -285,7 +285,7 @@ for friction in ("exact", "regularised"):
                 err = max(err, float(np.abs(d[:, 0] - ue(x[:n])).max()))
                 err = max(err, float(np.abs(d[:, 1]).max()))  # u_y = 0
             err = comm.allreduce(err, op=MPI.MAX)
-            ell_h = outputs.coulomb(m)["slip_fraction"] * L
+            ell_h = postprocess.coulomb(m)["slip_fraction"] * L
             say(
                 f"| {friction} | {cell} | {nx} | {L / nx:.2f} | {ell:.3f} | {ell_h:.3f} "
                 f"| {err:.2e} | {its} |"

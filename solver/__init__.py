@@ -6,19 +6,20 @@ Coulomb friction under the explicit contact pressure p(u) of eq. (13).
 The modules, one concept each, in the order of the stack:
 :mod:`solver.materials` (κ, the rotated stiffness), :mod:`solver.meshing` (the plate),
 :mod:`solver.model` (energy, pressure, friction), :mod:`solver.nonlinear` (SNES Newton,
-primal–dual Newton, substitution, the pressure loop), :mod:`solver.linear` (the direct and
-the iterative linear solvers), :mod:`solver.simulation` (a case end to end),
-:mod:`solver.studies` (η and ε sweeps), :mod:`solver.convergence` (mesh refinement studies,
-Richardson extrapolation), :mod:`solver.adaptivity` (the error indicator, Dörfler marking,
-adaptive refinement), :mod:`solver.forming` (finite strains, load
+primal–dual Newton, substitution, the pressure loop), :mod:`solver.linear` (the direct and the
+iterative linear solvers), :mod:`solver.simulation` (a case end to end: the one driver of
+static and stepped runs), :mod:`solver.studies` (η and ε sweeps), :mod:`solver.convergence`
+(mesh refinement studies, Richardson extrapolation), :mod:`solver.adaptivity` (the error
+indicator, Dörfler marking, adaptive refinement), :mod:`solver.forming` (finite strains, load
 steps), :mod:`solver.draping` (the blank formed in space over a punch), :mod:`solver.fishnet`
-(the pin-jointed net, the kinematic check), :mod:`solver.outputs` (summary, fields, the result
-folder), :mod:`solver.figures` (the pictures), :mod:`solver.reference` (closed forms for
-verification), :mod:`solver.config` (the TOML cases), :mod:`solver.compat` (DOLFINx version
-differences), :mod:`solver.cli` (the command line), :mod:`solver.plan` (the paths a
-command reads and writes, for the launcher), :mod:`solver.checkpoint` (fields written and read
-back with adios4dolfinx), :mod:`solver.restart` (continuing a stepped run),
-:mod:`solver.provenance` (versions and schema of summary.json) and :mod:`solver.api` (below).
+(the pin-jointed net, the kinematic check), :mod:`solver.postprocess` (the figures of merit of
+summary.json, the fields), :mod:`solver.results` (the result folder, written atomically),
+:mod:`solver.figures` (the pictures), :mod:`solver.reference` (closed forms for verification),
+:mod:`solver.config` (the TOML cases), :mod:`solver.compat` (DOLFINx version differences),
+:mod:`solver.cli` (the command line), :mod:`solver.plan` (the paths a command reads and writes,
+for the launcher), :mod:`solver.checkpoint` (fields written and read back with adios4dolfinx),
+:mod:`solver.restart` (continuing a stepped run), :mod:`solver.provenance` (versions and schema
+of summary.json) and :mod:`solver.api` (below).
 
 The Python API (:mod:`solver.api`): ``solver.run(case, **overrides) -> Result``,
 ``solver.load(folder) -> Result``; bad input raises ``solver.InputError``.  Importing

@@ -34,7 +34,7 @@ from dolfinx import default_scalar_type, fem, la
 from dolfinx import mesh as dmesh
 from mpi4py import MPI
 
-from . import convergence, meshing, outputs, simulation
+from . import convergence, meshing, postprocess, simulation
 from .config import Config, InputError
 from .meshing import Plate
 from .model import TwoLayerModel
@@ -124,7 +124,7 @@ def indicators(model: TwoLayerModel) -> tuple[fem.Function, fem.Function]:
         diff = s - recovered_stress(model, s)
         elastic += ufl.inner(diff, diff) * w * model.dx
     sigma_t = model.coulomb_traction()
-    diff_t = sigma_t - outputs.recovered_traction(model)
+    diff_t = sigma_t - postprocess.recovered_traction(model)
     friction = 2.0 * h**2 * ufl.dot(diff_t, diff_t) * w * model.dx
     parts = []
     n_local = model.Q.dofmap.index_map.size_local
@@ -206,7 +206,7 @@ def run(
 ) -> simulation.Simulation:
     """Solve ``cfg`` (triangles, see :func:`prepare`) adaptively; the last level's Simulation,
     whose summary carries ``adaptivity`` = {levels, converged, ...}.  ``out`` (an
-    outputs.OutputDir) receives the picture of the adapted mesh."""
+    results.OutputDir) receives the picture of the adapted mesh."""
     tol = DEFAULT_TOL if tol is None else tol
     max_dofs = DEFAULT_MAX_DOFS if max_dofs is None else max_dofs
     cfg = prepare(cfg, tol=tol, max_dofs=max_dofs, quiet=True)

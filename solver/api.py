@@ -25,7 +25,7 @@ from typing import Any
 
 from mpi4py import MPI
 
-from . import config, outputs
+from . import config, postprocess, results
 from .config import InputError
 
 
@@ -34,7 +34,7 @@ class Result:
     """A solved (or loaded) case: its summary, its fields by name and their mesh."""
 
     summary: dict[str, Any]
-    fields: dict[str, Any]  # name -> dolfinx.fem.Function (outputs.FIELD_UNITS)
+    fields: dict[str, Any]  # name -> dolfinx.fem.Function (postprocess.FIELD_UNITS)
     mesh: Any  # dolfinx.mesh.Mesh
     config: config.Config | None = None
     simulation: Any = field(default=None, repr=False)  # simulation.Simulation, if solved here
@@ -42,11 +42,11 @@ class Result:
     def save(self, folder: str | Path) -> Path:
         """Write summary.json and the fields into ``folder``, atomically as ``warpweft run``
         does: the files appear together, and replace an earlier run's.  Collective."""
-        out = outputs.OutputDir(folder, self.mesh.comm)
+        out = results.OutputDir(folder, self.mesh.comm)
         try:
             out.write_solution(list(self.fields.values()), self.mesh)
-            out.write_json(outputs.SUMMARY_FILE, self.summary)
-            out.commit(replaces=outputs.RESULT_FILES)
+            out.write_json(results.SUMMARY_FILE, self.summary)
+            out.commit(replaces=results.RESULT_FILES)
         except BaseException:
             out.abandon()
             raise
@@ -146,7 +146,7 @@ def run(
     finally:  # leave PETSc's options database as the caller had it
         for key in set(db.getAll()) - set(before):
             db.delValue(key)
-    functions = outputs.fields(sim.model)
+    functions = postprocess.fields(sim.model)
     return Result(
         summary=sim.summary,
         fields={f.name: f for f in functions},
@@ -162,19 +162,19 @@ def load(folder: str | Path, *, comm: MPI.Comm = MPI.COMM_WORLD) -> Result:
     from . import checkpoint
 
     folder = Path(folder)
-    summary_path = folder / outputs.SUMMARY_FILE
+    summary_path = folder / results.SUMMARY_FILE
     if not summary_path.is_file():
-        raise InputError(f"{str(folder)!r} holds no {outputs.SUMMARY_FILE}: not a finished run")
+        raise InputError(f"{str(folder)!r} holds no {results.SUMMARY_FILE}: not a finished run")
     try:
         summary = json.loads(summary_path.read_text())
     except (OSError, ValueError) as err:
         raise InputError(f"{str(summary_path)!r} cannot be read: {err}") from None
     if not summary.get("converged", False):
         raise InputError(f"{str(folder)!r} holds a run that did not converge: no fields")
-    path = folder / outputs.CHECKPOINT_FILE
+    path = folder / results.CHECKPOINT_FILE
     if not path.is_dir():
         raise InputError(
-            f"{str(folder)!r} has no {outputs.CHECKPOINT_FILE} to read the fields from"
+            f"{str(folder)!r} has no {results.CHECKPOINT_FILE} to read the fields from"
         )
     mesh, functions, _ = checkpoint.read(path, comm)
     cfg = None

@@ -382,13 +382,13 @@ def _oversubscribe(n: int) -> list[str]:
 
 def _remove_partials(case: str, out: str | None) -> None:
     try:
-        from . import config, outputs, plan
+        from . import config, plan, results
 
         folder = out
         if not folder:
             cfg = config.load(case)
             folder = plan.default_out("run", cfg.name, cfg["output"]["dir"])
-        outputs.remove_stale_partials(Path(folder))
+        results.remove_stale_partials(Path(folder))
     except Exception:  # best effort: the next run in the folder removes them too
         pass
 
@@ -519,7 +519,7 @@ def cmd_run(args: argparse.Namespace, extra: list[str]) -> int:
     from mpi4py import MPI
     from petsc4py import PETSc
 
-    from . import config, meshing, outputs, plan, simulation
+    from . import config, meshing, plan, postprocess, results, simulation
     from .nonlinear import ConvergenceError
 
     comm = MPI.COMM_WORLD
@@ -536,7 +536,7 @@ def cmd_run(args: argparse.Namespace, extra: list[str]) -> int:
         out_dir = Path(args.out or plan.default_out("run", cfg.name, cfg["output"]["dir"]))
         if not cfg["plate"]["mesh_file"]:  # refuse a mesh too big for memory before any output
             meshing.check_size(cfg["plate"]["nx"], cfg["plate"]["ny"])
-        out = outputs.OutputDir(out_dir, comm)
+        out = results.OutputDir(out_dir, comm)
     except config.InputError as err:
         return _fail(str(err), EXIT_INPUT) if comm.rank == 0 else EXIT_INPUT
     series = out.series() if args.series or cfg["output"]["series"] else None
@@ -576,18 +576,20 @@ def cmd_run(args: argparse.Namespace, extra: list[str]) -> int:
             kept = ""
             model = getattr(err, "model", None)
             if args.keep_failed and model is not None:
-                failed = outputs.failed_name(outputs.FIELDS_FILE)
+                failed = results.failed_name(results.FIELDS_FILE)
                 own = getattr(model, "output_fields", None)  # a model in space has its own
-                out.write_fields(own() if own else outputs.fields(model), model.mesh, name=failed)
+                out.write_fields(
+                    own() if own else postprocess.fields(model), model.mesh, name=failed
+                )
                 kept = f"; its last iterate, not a solution, is in {out_dir / failed}"
             record = simulation.failure_summary(cfg, err, comm=comm)
-            out.write_json(outputs.FAILED_SUMMARY_FILE, record)
-            out.commit(failed=True, keep_failed=args.keep_failed, replaces=outputs.FAILED_FILES)
+            out.write_json(results.FAILED_SUMMARY_FILE, record)
+            out.commit(failed=True, keep_failed=args.keep_failed, replaces=results.FAILED_FILES)
         except BaseException:
             out.abandon()
             raise
         if comm.rank == 0:
-            where = f"{out_dir / outputs.FAILED_SUMMARY_FILE} says why{kept}"
+            where = f"{out_dir / results.FAILED_SUMMARY_FILE} says why{kept}"
             _fail(f"{err}; no solution written, earlier results kept ({where})", EXIT_DIVERGED)
         return EXIT_DIVERGED
     except config.InputError as err:
@@ -614,10 +616,10 @@ def cmd_run(args: argparse.Namespace, extra: list[str]) -> int:
         if fields:
             out.write_fields(fields(), sim.model.mesh)
         else:
-            out.write_solution(outputs.fields(sim.model), sim.model.mesh)
+            out.write_solution(postprocess.fields(sim.model), sim.model.mesh)
         sim.summary["output_s"] = time.perf_counter() - t_output  # the fields; summary.json aside
-        out.write_json(outputs.SUMMARY_FILE, sim.summary)
-        out.commit(replaces=outputs.RESULT_FILES)
+        out.write_json(results.SUMMARY_FILE, sim.summary)
+        out.commit(replaces=results.RESULT_FILES)
     except BaseException:
         out.abandon()
         raise
@@ -627,7 +629,7 @@ def cmd_run(args: argparse.Namespace, extra: list[str]) -> int:
             f"formed in {len(d['punch_stroke_mm'])} steps; punch force "
             f"{d['punch_force_N'][-1]:.5g} N at {d['punch_stroke_mm'][-1]:g} mm; slip area = "
             f"{100 * d['slip_area_fraction']:.2f} %\n"
-            f"results in {out_dir}/ ({outputs.SUMMARY_FILE}, {outputs.FIELDS_FILE})",
+            f"results in {out_dir}/ ({results.SUMMARY_FILE}, {results.FIELDS_FILE})",
             flush=True,
         )
     elif comm.rank == 0 and not args.quiet:
@@ -638,7 +640,7 @@ def cmd_run(args: argparse.Namespace, extra: list[str]) -> int:
             f"slip area = {100 * s['slip_area_fraction']:.2f} % "
             f"(at the {'vertices' if s['slip_area_points'] == 'vertices' else 'Gauss points'} "
             "of the friction integral)\n"
-            f"results in {out_dir}/ ({outputs.SUMMARY_FILE}, {outputs.FIELDS_FILE})",
+            f"results in {out_dir}/ ({results.SUMMARY_FILE}, {results.FIELDS_FILE})",
             flush=True,
         )
     return EXIT_OK
@@ -648,7 +650,7 @@ def cmd_converge(args: argparse.Namespace, extra: list[str]) -> int:
     """The case on meshes halving h (solver/convergence.py); files as in run, atomically."""
     from mpi4py import MPI
 
-    from . import config, convergence, figures, outputs, plan, simulation
+    from . import config, convergence, figures, plan, results, simulation
     from .nonlinear import ConvergenceError
 
     comm = MPI.COMM_WORLD
@@ -657,7 +659,7 @@ def cmd_converge(args: argparse.Namespace, extra: list[str]) -> int:
         cfg = config.load(args.case).with_overrides(case_overrides(args))
         convergence.check(cfg, levels=args.levels)
         out_dir = Path(args.out or plan.default_out("converge", cfg.name, cfg["output"]["dir"]))
-        out = outputs.OutputDir(out_dir, comm)
+        out = results.OutputDir(out_dir, comm)
     except config.InputError as err:
         return _fail(str(err), EXIT_INPUT) if comm.rank == 0 else EXIT_INPUT
 

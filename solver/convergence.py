@@ -29,7 +29,7 @@ import numpy as np
 from dolfinx import geometry
 from mpi4py import MPI
 
-from . import meshing, outputs, simulation
+from . import meshing, postprocess, simulation
 from .config import Config, InputError
 
 CONVERGENCE_FILE = "convergence.json"
@@ -73,7 +73,7 @@ def slip_along_midline(model, *, samples: int = BAND_SAMPLES) -> tuple[np.ndarra
     points = np.zeros((samples, 3))
     points[:, 0] = 0.5 * (lo[0] + hi[0])
     points[:, 1] = y
-    slip = outputs.interpolate(model.W, model.slip, "slip")
+    slip = postprocess.interpolate(model.W, model.slip, "slip")
     tdim = mesh.topology.dim
     tree = geometry.bb_tree(mesh, tdim)
     colliding = geometry.compute_colliding_cells(

@@ -51,7 +51,7 @@ import ufl
 from dolfinx import default_scalar_type, fem
 from mpi4py import MPI
 
-from . import figures, fishnet, forming, materials, meshing, outputs
+from . import figures, fishnet, forming, materials, meshing, postprocess, results
 from .config import Config, layer_of
 from .meshing import Plate
 from .model import (
@@ -420,7 +420,7 @@ class DrapingModel:
         """The fields for ParaView (fields.xdmf); Warp By Vector with 'mean_u' (mm);
         u1, u2, slip in mm, p in MPa, shear_angle in degrees, wrinkling 1 where a fibre
         direction is in compression."""
-        f = outputs.interpolate
+        f = postprocess.interpolate
         e1, e2 = self.fibre_strains()
         out = [
             f(self.W, self.u1, "u1"),
@@ -566,8 +566,8 @@ def snapshot(model: DrapingModel, probes: Probes) -> dict[str, np.ndarray] | Non
     comm = m.mesh.comm
     n_cells = m.mesh.topology.index_map(m.mesh.topology.dim).size_local
     n_nodes = m.W.dofmap.index_map.size_local
-    mean = outputs.interpolate(m.W, m.mean, "mean")
-    slip = outputs.interpolate(m.Q, ufl.sqrt(ufl.dot(m.slip, m.slip)), "slip")
+    mean = postprocess.interpolate(m.W, m.mean, "mean")
+    slip = postprocess.interpolate(m.Q, ufl.sqrt(ufl.dot(m.slip, m.slip)), "slip")
     X = m.W.tabulate_dof_coordinates()
     pos = X.copy()
     pos[:, 0] -= m.centre[0]
@@ -628,7 +628,7 @@ class Steps:
     ``kinematics``: compare with the pin-jointed net draped over the punch (the summary's
     ``kinematic_shear_angle_at_probe_deg``; NaN without)."""
 
-    series_file = outputs.STEP_SERIES_FILES["draping"]
+    series_file = results.STEP_SERIES_FILES["draping"]
     restartable = False  # the tools' motion in the step is not part of the restart state
 
     def __init__(self, model: DrapingModel, *, kinematics: bool = True) -> None:

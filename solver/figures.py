@@ -156,7 +156,7 @@ def gather(model) -> Gathered | None:
     import ufl
     from dolfinx import plot
 
-    from .outputs import interpolate, shear_angle_field, slip_area_fraction
+    from .postprocess import interpolate, shear_angle_field, slip_area_fraction
 
     comm = model.mesh.comm
     W, Q = model.W, model.p.function_space
@@ -791,12 +791,12 @@ def gallery(
 
     One model serves every solve: θ and η are fem.Constant, so nothing is re-meshed or
     recompiled.  paper and paper-slip differ in η (and their default θ) only (checked)."""
-    from . import config, outputs, simulation, studies
+    from . import config, results, simulation, studies
 
     cfgs = {tag: config.load(name).with_overrides(overrides or {}) for tag, name in CASES.items()}
     _check_same_but_eta(cfgs["paper"].data, cfgs["slip"].data)
     log = simulation.logger(comm, quiet=quiet)
-    folder = outputs.OutputDir(out, comm)
+    folder = results.OutputDir(out, comm)
     record: dict[str, Any] = {"pictures": {}, "cases": {}}
     try:
         with studies.Sweep(cfgs["paper"], comm=comm, quiet=quiet) as sweep:

@@ -52,7 +52,7 @@ import ufl
 from dolfinx import default_scalar_type, fem
 from mpi4py import MPI
 
-from . import figures, materials, meshing, outputs
+from . import figures, materials, meshing, postprocess, results
 from .config import Config, InputError
 from .meshing import Plate
 from .model import (
@@ -349,7 +349,7 @@ class Probes:
                 self.comm.allreduce(int(np.count_nonzero(owned > locking_angle)), op=MPI.SUM)
             ),
             "elastic_energy": self._sum(self.elastic),
-            "force": outputs.reaction(m, "loaded"),
+            "force": postprocess.reaction(m, "loaded"),
         }
         if self.bias:
             area = self._sum(self.centre_area)
@@ -364,7 +364,7 @@ class Steps:
     """What a forming run measures, writes and reports at each load step, for
     :func:`solver.simulation.solve_steps` (its :class:`~solver.simulation.Steps` contract)."""
 
-    series_file = outputs.STEP_SERIES_FILES["forming"]
+    series_file = results.STEP_SERIES_FILES["forming"]
     restartable = True
 
     def __init__(self, model: FormingModel) -> None:
@@ -446,7 +446,7 @@ class Steps:
         steps = result.steps
         last = steps[-1]
         out: dict[str, Any] = {
-            **outputs.summarise(self.model),
+            **postprocess.summarise(self.model),
             "outer_iterations": sum(s["outer_iterations"] for s in steps),
             "newton_iterations": sum(result.newton_iterations),
             "step_cuts": result.cuts,

@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 from dolfinx import fem
 
-from . import checkpoint, outputs
+from . import checkpoint, results
 from .config import Config, InputError
 
 STOP_ENV = "WARPWEFT_STOP_AFTER_STEP"  # test hook: SIGTERM to itself after that step's state
@@ -52,7 +52,7 @@ def _split(model) -> tuple[list[fem.Function], list[tuple[fem.Function, np.ndarr
 
 
 def _jsonable(data: Any) -> Any:
-    return json.loads(json.dumps(data, default=outputs._jsonable))
+    return json.loads(json.dumps(data, default=results._jsonable))
 
 
 def save(folder: Path, model, cfg: Config, state: dict[str, Any], shots: list) -> None:
@@ -74,7 +74,7 @@ def save(folder: Path, model, cfg: Config, state: dict[str, Any], shots: list) -
         np.savez(new / SHOTS_FILE, **arrays)
         doc = {"parameters": cfg.data, "state": state, "ranks": comm.size}
         (new / STATE_FILE).write_text(json.dumps(_jsonable(doc)) + "\n")
-        with outputs._signals_deferred():
+        with results._signals_deferred():
             checkpoint.replace_dir(new, folder)
     comm.barrier()
 
@@ -91,13 +91,13 @@ def load(folder: str | Path, model, cfg: Config) -> tuple[dict[str, Any], list]:
     the driver's state and the snapshots (rank 0; empty elsewhere).  Raises InputError if there
     is none or it belongs to another case."""
     comm = model.mesh.comm
-    where = _found(Path(folder) / outputs.RESTART_DIR)
+    where = _found(Path(folder) / results.RESTART_DIR)
     error = None
     doc = None
     if comm.rank == 0:
         if where is None:
             error = (
-                f"--restart {str(folder)!r}: no checkpoint ({outputs.RESTART_DIR}/{STATE_FILE}) "
+                f"--restart {str(folder)!r}: no checkpoint ({results.RESTART_DIR}/{STATE_FILE}) "
                 "there; a forming run writes one after each load step, and removes it when it "
                 "finishes"
             )

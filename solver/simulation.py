@@ -33,7 +33,7 @@ from typing import Any, Protocol
 
 from mpi4py import MPI
 
-from . import draping, forming, linear, meshing, outputs, provenance
+from . import draping, forming, linear, meshing, postprocess, provenance, results
 from .config import Config, InputError
 from .model import TwoLayerModel, refuse_rigid_motions
 from .nonlinear import (
@@ -183,9 +183,9 @@ def run(
 
     ``on_step(model, k)``, if given, is called after each outer step k = 1, 2, ... of the
     pressure loop (numbered through all the load steps of a stepped run), for example an
-    :class:`outputs.SeriesWriter` for output.series.  ``plate``: the mesh to solve on.
+    :class:`results.SeriesWriter` for output.series.  ``plate``: the mesh to solve on.
     ``body_forces`` and ``model_options``: keywords of the model's constructor (refused where
-    the model does not take them).  ``out`` (an :class:`outputs.OutputDir`) receives what the
+    the model does not take them).  ``out`` (an :class:`results.OutputDir`) receives what the
     run writes besides the fields: a stepped run's time series and figures, and after each
     step its restart state; ``restart`` continues a forming run from the checkpoint in that
     folder.  ``initial(model)``, for a static run, sets the initial guess (u, p) before the
@@ -356,7 +356,7 @@ def _run_static(
             "used": "coupled" if model.coupled else "outer",
             **({"coupled_failure": fallback} if fallback else {}),
         },
-        **outputs.summarise(model),
+        **postprocess.summarise(model),
         "history": result.history,
         "parameters": cfg.data,
         "wall_time_s": comm.allreduce(time.perf_counter() - t0, op=MPI.MAX),
@@ -412,7 +412,7 @@ def run_steps(
         progress_monitor(newton, model, log)
     check = _OptionCheck(newton, options, comm)
     series = (
-        outputs.SeriesWriter(out.tmp / steps.series_file, fields=lambda _: steps.series_fields())
+        results.SeriesWriter(out.tmp / steps.series_file, fields=lambda _: steps.series_fields())
         if out is not None
         else None
     )
@@ -427,7 +427,7 @@ def run_steps(
             series(model, steps.series_time(record))
         steps.accepted(record, snapshots=out is not None)
         if out is not None and steps.restartable:
-            restarts.save(out.path / outputs.RESTART_DIR, model, cfg, state, steps.shots)
+            restarts.save(out.path / results.RESTART_DIR, model, cfg, state, steps.shots)
             restarts.stop_hook(len(state["steps"]))
 
     try:
@@ -436,7 +436,7 @@ def run_steps(
         )
         check()
     except KeyboardInterrupt:
-        folder = out.path / outputs.RESTART_DIR if out is not None else None
+        folder = out.path / results.RESTART_DIR if out is not None else None
         if folder is not None and comm.rank == 0 and folder.is_dir():
             print(
                 f"warpweft: the last completed step is in {folder}; "

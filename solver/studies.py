@@ -18,7 +18,7 @@ from typing import Any
 from dolfinx import fem
 from mpi4py import MPI
 
-from . import outputs, simulation
+from . import postprocess, simulation
 from .config import Config
 from .nonlinear import NewtonSolver, outer_loop
 
@@ -80,7 +80,7 @@ class Sweep:
         eps: float | None = None,
     ) -> dict[str, Any]:
         """Solve with the given values (degrees, MPa, –, mm); the others are kept.  Returns
-        outputs.summarise() with the parameters, the iteration counts and ``reaction_x``."""
+        postprocess.summarise() with the parameters, the iteration counts and ``reaction_x``."""
         prm = self.model.params
         if theta is not None:
             self.theta = float(theta)
@@ -92,7 +92,7 @@ class Sweep:
         self.model.p.x.array[:] = prm.eta.value  # p¹ = η
         result = outer_loop(self.model, self.newton, self.cfg["solver"], log=lambda _: None)
         self.solves += 1
-        summary = outputs.summarise(self.model)
+        summary = postprocess.summarise(self.model)
         row = {
             "theta": self.theta,  # degrees, as given (not through radians and back)
             "eta": float(prm.eta.value),

@@ -16,7 +16,7 @@ from dolfinx import fem
 from mpi4py import MPI
 
 import solver
-from solver import config, outputs, simulation
+from solver import config, postprocess, results, simulation
 
 SMALL = {"theta": 30, "eta": 1.0, "nx": 8, "ny": 4}
 TIMES = {"wall_time_s", "time_s", "setup_s", "solve_s", "output_s", "created", "peak_memory_mb"}
@@ -84,7 +84,7 @@ def test_run_equals_the_simulation_with_the_same_keys(result, comm):
     assert without_times(result.summary) == without_times(sim.summary)
     assert result.summary["parameters"]["material"]["theta"] == 30.0
     assert 0 < result.summary["slip_area_fraction"] < 1
-    assert list(result.fields) == list(outputs.FIELD_UNITS)
+    assert list(result.fields) == list(postprocess.FIELD_UNITS)
     assert all(isinstance(f, fem.Function) and f.name == n for n, f in result.fields.items())
 
 
@@ -130,11 +130,11 @@ def test_save_then_load_gives_the_same_summary_and_fields(result, tmp_path, comm
     folder = shared_tmp(tmp_path, comm) / "saved"
     result.save(folder)
     names = set(os.listdir(folder))
-    assert {outputs.SUMMARY_FILE, outputs.FIELDS_FILE, outputs.CHECKPOINT_FILE} <= names
-    assert set(outputs.VTX_FILES.values()) <= names
+    assert {results.SUMMARY_FILE, results.FIELDS_FILE, results.CHECKPOINT_FILE} <= names
+    assert set(results.VTX_FILES.values()) <= names
     assert not [n for n in names if n.startswith(".partial")]
-    on_disk = json.loads((folder / outputs.SUMMARY_FILE).read_text())
-    mine = json.loads(json.dumps(result.summary, default=outputs._jsonable))
+    on_disk = json.loads((folder / results.SUMMARY_FILE).read_text())
+    mine = json.loads(json.dumps(result.summary, default=results._jsonable))
     assert without_times(on_disk) == without_times(mine)  # rank 0's times on disk
     assert on_disk["created"] == mine["created"]
     loaded = solver.load(folder)

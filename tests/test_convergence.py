@@ -15,7 +15,7 @@ from conftest import cli
 from dolfinx import fem
 from mpi4py import MPI
 
-from solver import config, convergence, nonlinear, outputs, reference, simulation
+from solver import config, convergence, nonlinear, postprocess, reference, simulation
 from solver.reference import pull_out_case, shear_lag
 
 L, U = reference.PULL_OUT_LENGTH, reference.PULL_OUT_DISPLACEMENT
@@ -92,9 +92,9 @@ def _pull_out(nx: int) -> dict[str, float]:
         "max_slip": tau * ell**2 * compliance / 2.0,
         "slip_length": ell,
     }
-    s = outputs.summarise(model)
+    s = postprocess.summarise(model)
     comm = MPI.COMM_WORLD
-    slip = outputs.interpolate(model.W, model.slip, "slip")
+    slip = postprocess.interpolate(model.W, model.slip, "slip")
     n = model.W.dofmap.index_map.size_local
     x = model.W.tabulate_dof_coordinates()[:n]
     size = np.linalg.norm(slip.x.array.reshape(-1, 2)[:n], axis=1)

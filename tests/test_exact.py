@@ -17,7 +17,7 @@ from conftest import cli, mpirun
 from dolfinx import fem
 from mpi4py import MPI
 
-from solver import config, nonlinear, outputs, simulation
+from solver import config, nonlinear, postprocess, simulation
 from solver.model import TwoLayerModel
 
 TIGHT = {"solver.outer_tol": 1e-12, "solver.atol_factor": 1e-12}
@@ -51,7 +51,7 @@ def epsilon_study():
         for eps in (1e-3, 1e-4, 1e-5, 1e-6):
             model.params.eps.value = eps
             nonlinear.outer_loop(model, newton, tol=1e-12, max_outer=30, log=lambda _: None)
-            rows.append((eps, _norm(comm, diff) / size, outputs.summarise(model)))
+            rows.append((eps, _norm(comm, diff) / size, postprocess.summarise(model)))
     finally:
         newton.destroy()
     return exact, rows

@@ -14,7 +14,7 @@ import pytest
 from conftest import ROOT, cli, mpirun
 from mpi4py import MPI
 
-from solver import config, figures, outputs, simulation, studies
+from solver import config, figures, results, simulation, studies
 
 SMALL = {"plate.nx": 12, "plate.ny": 6}
 # θ = 45°, η = 1 MPa on the 12 x 6 mesh: about half of the plate slides (stick and slip both)
@@ -311,9 +311,9 @@ def test_fields_and_series_reopen_with_named_fields(tmp_path, ranks):
     )
     done = cli(*args) if ranks == 1 else mpirun(ranks, *args)
     assert done.returncode == 0, done.stderr
-    points, cells = meshio.xdmf.TimeSeriesReader(tmp_path / outputs.FIELDS_FILE).read_points_cells()
+    points, cells = meshio.xdmf.TimeSeriesReader(tmp_path / results.FIELDS_FILE).read_points_cells()
     assert points.shape == (13 * 7, 2) and cells[0].type == "quad" and len(cells[0].data) == 72
-    fields = read_xdmf(tmp_path / outputs.FIELDS_FILE)
+    fields = read_xdmf(tmp_path / results.FIELDS_FILE)
     assert {n: fields[n]["center"] for n in NAMES if n in fields} == NAMES
     values = {n: f["t"][0][1] for n, f in fields.items()}
     for name, center in NAMES.items():
@@ -327,11 +327,11 @@ def test_fields_and_series_reopen_with_named_fields(tmp_path, ranks):
     assert 0 < sliding.sum() < 91
     import json
 
-    summary = json.loads((tmp_path / outputs.SUMMARY_FILE).read_text())
+    summary = json.loads((tmp_path / results.SUMMARY_FILE).read_text())
     p = values["p"][:, 0]
     assert (p.min(), p.max()) == (summary["pressure"]["min"], summary["pressure"]["max"])
     # the series: one time value per outer step, p converging to the final p
-    series = read_xdmf(tmp_path / outputs.SERIES_FILE)
+    series = read_xdmf(tmp_path / results.SERIES_FILE)
     assert set(series) == set(fields)
     steps = series["p"]["t"]
     assert [t for t, _ in steps] == [float(k) for k in range(1, summary["outer_iterations"] + 1)]

@@ -12,7 +12,7 @@ import pytest
 from dolfinx import fem
 from mpi4py import MPI
 
-from solver import nonlinear, outputs, reference, simulation
+from solver import nonlinear, postprocess, reference, simulation
 from solver.reference import manufactured_errors, pull_out_case, shear_lag
 
 
@@ -68,9 +68,9 @@ def test_pull_out_matches_shear_lag(cell: str, friction: str) -> None:
         assert err_x < bound
         assert err_y < bound
 
-    # the sliding area of the friction's quadrature (outputs.coulomb): per unit width, the
+    # the sliding area of the friction's quadrature (postprocess.coulomb): per unit width, the
     # slip length; for the vertex rule each vertex carries its dual cell [x − h/2, x + h/2]
-    check = outputs.coulomb(model)
+    check = postprocess.coulomb(model)
     ell_h = check["slip_fraction"] * L
     assert abs(ell_h - ell) <= h
     if friction == "exact":

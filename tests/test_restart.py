@@ -12,7 +12,7 @@ from pathlib import Path
 import pytest
 from conftest import cli
 
-from solver import outputs, restart
+from solver import restart, results
 
 pytestmark = pytest.mark.serial_only
 
@@ -44,8 +44,8 @@ def uninterrupted(tmp_path_factory) -> dict:
     out = tmp_path_factory.mktemp("whole")
     done = cli("run", *CASE, "--out", str(out))
     assert done.returncode == 0, done.stderr
-    assert not (out / outputs.RESTART_DIR).exists()  # a finished run removes its checkpoint
-    return json.loads((out / outputs.SUMMARY_FILE).read_text())
+    assert not (out / results.RESTART_DIR).exists()  # a finished run removes its checkpoint
+    return json.loads((out / results.SUMMARY_FILE).read_text())
 
 
 def stopped_after(step: int, out: Path):
@@ -53,7 +53,7 @@ def stopped_after(step: int, out: Path):
     assert done.returncode == 143, done.stderr
     assert "interrupted by SIGTERM" in done.stderr
     assert f"continue with --restart {out}" in done.stderr
-    assert not (out / outputs.SUMMARY_FILE).exists()
+    assert not (out / results.SUMMARY_FILE).exists()
     return done
 
 
@@ -62,7 +62,7 @@ def stopped(tmp_path_factory) -> Path:
     """A run folder left by a run stopped by SIGTERM after its second step."""
     out = tmp_path_factory.mktemp("stopped") / "run"
     stopped_after(2, out)
-    state = json.loads((out / outputs.RESTART_DIR / restart.STATE_FILE).read_text())
+    state = json.loads((out / results.RESTART_DIR / restart.STATE_FILE).read_text())
     assert len(state["state"]["steps"]) == 2
     return out
 
@@ -72,12 +72,12 @@ def test_restart_after_sigterm_equals_the_uninterrupted_run(uninterrupted, stopp
     shutil.copytree(stopped, out)
     done = cli("run", *CASE, "--out", str(out), "--restart", str(out))
     assert done.returncode == 0, done.stderr
-    summary = json.loads((out / outputs.SUMMARY_FILE).read_text())
+    summary = json.loads((out / results.SUMMARY_FILE).read_text())
     assert summary["restarted_from"] == {"dir": str(out), "step": 2}
     assert len(summary["steps"]) == len(uninterrupted["steps"]) >= 6
     assert_close(summary, uninterrupted)
-    assert not (out / outputs.RESTART_DIR).exists()
-    assert {outputs.CHECKPOINT_FILE, "forming.xdmf", "force_displacement.png"} <= set(
+    assert not (out / results.RESTART_DIR).exists()
+    assert {results.CHECKPOINT_FILE, "forming.xdmf", "force_displacement.png"} <= set(
         os.listdir(out)
     )
 
@@ -89,7 +89,7 @@ def test_restart_into_another_folder_and_twice(uninterrupted, stopped, tmp_path)
     assert done.returncode == 143, done.stderr
     done = cli("run", *CASE, "--out", str(second), "--restart", str(second))
     assert done.returncode == 0, done.stderr
-    summary = json.loads((second / outputs.SUMMARY_FILE).read_text())
+    summary = json.loads((second / results.SUMMARY_FILE).read_text())
     assert summary["restarted_from"]["step"] == 4
     assert_close(summary, uninterrupted)
 

@@ -2,7 +2,8 @@
 runs, a fault on one rank, reproducible summaries, ``--version``; the options every kind of run
 honours or refuses.
 
-All of these start ``python3 -m solver`` (or mpirun) in subprocesses: ``serial_only``.
+The tests that start ``python3 -m solver`` (or mpirun) in subprocesses are ``serial_only``; the
+others run serially and under ``mpirun -n 2``.
 """
 
 from __future__ import annotations
@@ -20,12 +21,12 @@ import pytest
 from conftest import ROOT, cli
 from mpi4py import MPI
 
-from solver import outputs
+from solver import postprocess, results
 
-pytestmark = pytest.mark.serial_only
+SERIAL = pytest.mark.serial_only  # the tests that start their own processes
 
 SMALL = ("paper-slip", "--theta", "30", "--nx", "12", "--ny", "6", "--quiet")
-FIELDS = {"fields.xdmf", "fields.h5", outputs.CHECKPOINT_FILE, *outputs.VTX_FILES.values()}
+FIELDS = {"fields.xdmf", "fields.h5", results.CHECKPOINT_FILE, *results.VTX_FILES.values()}
 FAILED = {"fields.FAILED.xdmf", "fields.FAILED.h5"}
 HEAD = {"schema_version", "versions", "created"}  # every summary starts with them
 
@@ -57,6 +58,7 @@ def leaves(node, path: str = ""):
 # --- solver failure ------------------------------------------------------------------------------
 
 
+@SERIAL
 @pytest.mark.parametrize("np", [1, 2])
 def test_divergence_exits_3_and_keeps_earlier_results(np: int, tmp_path: Path) -> None:
     """-snes_max_it 1 on the sliding case: exit 3, the reason, |F| and the outer step named;
@@ -71,11 +73,11 @@ def test_divergence_exits_3_and_keeps_earlier_results(np: int, tmp_path: Path) -
     assert len(lines) == 1, proc.stderr
     for phrase in ("outer step 1", "DIVERGED_MAX_IT", "|F| =", "no solution written"):
         assert phrase in lines[0], (phrase, lines[0])
-    assert "earlier results kept" in lines[0] and outputs.FAILED_SUMMARY_FILE in lines[0]
+    assert "earlier results kept" in lines[0] and results.FAILED_SUMMARY_FILE in lines[0]
     after = snapshot(out)
-    assert set(after) == {*earlier, outputs.FAILED_SUMMARY_FILE}
+    assert set(after) == {*earlier, results.FAILED_SUMMARY_FILE}
     assert all(after[name] == data for name, data in earlier.items())
-    summary = json.loads((out / outputs.FAILED_SUMMARY_FILE).read_text())
+    summary = json.loads((out / results.FAILED_SUMMARY_FILE).read_text())
     assert summary["converged"] is False
     assert set(summary) <= {"converged", "error", "history", "ranks", "parameters"} | HEAD
     assert [h["reason"] for h in summary["history"]] == ["DIVERGED_MAX_IT"]
@@ -83,6 +85,7 @@ def test_divergence_exits_3_and_keeps_earlier_results(np: int, tmp_path: Path) -
     assert summary["ranks"] == np
 
 
+@SERIAL
 def test_pressure_loop_failure_exits_3(tmp_path: Path) -> None:
     """The outer loop needs two steps here: max_outer = 1 is a failure, never a result."""
     case = tmp_path / "case.toml"
@@ -94,11 +97,12 @@ def test_pressure_loop_failure_exits_3(tmp_path: Path) -> None:
     assert "Traceback" not in proc.stderr and len(proc.stderr.strip().splitlines()) == 1
     for phrase in ("did not converge in 1 outer steps", "outer step 1: Newton CONVERGED", "|F| ="):
         assert phrase in proc.stderr, (phrase, proc.stderr)
-    assert sorted(os.listdir(out)) == [outputs.FAILED_SUMMARY_FILE]
-    summary = json.loads((out / outputs.FAILED_SUMMARY_FILE).read_text())
+    assert sorted(os.listdir(out)) == [results.FAILED_SUMMARY_FILE]
+    summary = json.loads((out / results.FAILED_SUMMARY_FILE).read_text())
     assert summary["converged"] is False and len(summary["history"]) == 1
 
 
+@SERIAL
 def test_keep_failed(tmp_path: Path) -> None:
     """--keep-failed writes the last iterate under a name that cannot be mistaken; the next
     good run replaces the failure's files with a solution."""
@@ -106,10 +110,10 @@ def test_keep_failed(tmp_path: Path) -> None:
     proc = cli("run", *SMALL, "--out", str(out), "--keep-failed", "-snes_max_it", "1")
     assert proc.returncode == 3, proc.stderr
     assert "fields.FAILED.xdmf" in proc.stderr
-    assert set(os.listdir(out)) == {outputs.FAILED_SUMMARY_FILE, *FAILED}
+    assert set(os.listdir(out)) == {results.FAILED_SUMMARY_FILE, *FAILED}
     xdmf = (out / "fields.FAILED.xdmf").read_text()
     assert "fields.FAILED.h5:" in xdmf and "fields.h5:" not in xdmf
-    assert json.loads((out / outputs.FAILED_SUMMARY_FILE).read_text())["converged"] is False
+    assert json.loads((out / results.FAILED_SUMMARY_FILE).read_text())["converged"] is False
     good_run(out)
     assert set(os.listdir(out)) == {"summary.json", *FIELDS}
 
@@ -140,6 +144,7 @@ def _interrupt(out: Path, sig: int, *, np: int = 1, delay: float = 0.5, group: b
     return proc.returncode, first + stdout, stderr
 
 
+@SERIAL
 @pytest.mark.parametrize(
     ("sig", "np", "group"),
     [
@@ -165,6 +170,7 @@ def test_interrupt(sig: int, np: int, group: bool, tmp_path: Path) -> None:
     assert snapshot(out) == before
 
 
+@SERIAL
 def test_kill_9_then_next_run_cleans_up(tmp_path: Path) -> None:
     """kill -9 cannot be caught: earlier results stay intact, the dead run's .partial-* and
     .lock (both free) are taken over by the next run in the folder, a live run's are not."""
@@ -173,24 +179,25 @@ def test_kill_9_then_next_run_cleans_up(tmp_path: Path) -> None:
     code, _, _ = _interrupt(out, signal.SIGKILL, delay=0.2)
     assert code == -signal.SIGKILL
     left = {k for k in snapshot(out) if not k.startswith(".partial-")}
-    assert left == {*before, outputs.LOCK_FILE}
+    assert left == {*before, results.LOCK_FILE}
     assert all(snapshot(out)[k] == v for k, v in before.items())
     stale = [p for p in out.iterdir() if p.name.startswith(".partial-")]
     assert len(stale) == 1
-    live = outputs.OutputDir(out, MPI.COMM_SELF)  # holds its lock, as a running run does
+    live = results.OutputDir(out, MPI.COMM_SELF)  # holds its lock, as a running run does
     assert live.tmp.is_dir() and not stale[0].exists()
-    assert outputs.remove_stale_partials(out) == []
+    assert results.remove_stale_partials(out) == []
     assert live.tmp.is_dir()
     live.abandon()
     assert sorted(os.listdir(out)) == sorted({Path(k).parts[0] for k in before})
 
 
+@SERIAL
 def test_commit_defers_signals(tmp_path: Path) -> None:
     """A SIGTERM during the renaming is held until every file is in place."""
     received = []
     old = signal.signal(signal.SIGTERM, lambda s, f: received.append(s))
     try:
-        out = outputs.OutputDir(tmp_path / "out", MPI.COMM_SELF)
+        out = results.OutputDir(tmp_path / "out", MPI.COMM_SELF)
         for name in ("fields.h5", "fields.xdmf"):
             (out.tmp / name).write_text(name)
         out.write_json("summary.json", {"converged": True})
@@ -216,6 +223,7 @@ def test_commit_defers_signals(tmp_path: Path) -> None:
 # --- parallel safety ----------------------------------------------------------------------------
 
 
+@SERIAL
 def test_fault_on_one_rank_aborts_all(tmp_path: Path) -> None:
     """A RuntimeError on rank 1 alone (WARPWEFT_FAULT_RANK=1) ends both ranks within seconds;
     its traceback is printed once."""
@@ -232,6 +240,7 @@ def test_fault_on_one_rank_aborts_all(tmp_path: Path) -> None:
     assert elapsed < 60, elapsed  # a hang would run into the timeout
 
 
+@SERIAL
 def test_fault_serial_is_a_traceback(tmp_path: Path) -> None:
     """An unexpected exception (a bug) is shown in full, exit 1, and leaves no partial output."""
     out = tmp_path / "out"
@@ -260,6 +269,7 @@ def summaries(tmp_path_factory) -> dict[str, dict]:
     return out
 
 
+@SERIAL
 def test_two_runs_identical(summaries) -> None:
     """Two serial runs in a row: every leaf bit for bit equal, apart from the times."""
     a, b = (dict(leaves(summaries[k])) for k in ("serial", "again"))
@@ -270,6 +280,7 @@ def test_two_runs_identical(summaries) -> None:
     }
 
 
+@SERIAL
 def test_serial_equals_two_ranks(summaries) -> None:
     """Every numeric leaf equal to 1e-10 relative; leaves that are zero up to round-off in
     both runs (below 1e-12) compared absolutely, and so is |dp|/|p| of each outer step, which
@@ -308,6 +319,7 @@ def _times(xdmf: Path) -> list[float]:
     return sorted({float(v) for v in values})
 
 
+@SERIAL
 @pytest.mark.parametrize("np", [1, 2])
 def test_series_of_a_forming_run(np: int, tmp_path: Path) -> None:
     """--series on a forming run writes outer_iterations.xdmf: one time value per outer step,
@@ -319,14 +331,15 @@ def test_series_of_a_forming_run(np: int, tmp_path: Path) -> None:
     summary = json.loads((out / "summary.json").read_text())
     outer = summary["outer_iterations"]
     assert outer >= len(summary["steps"]) == 3
-    assert _times(out / outputs.SERIES_FILE) == [float(k) for k in range(1, outer + 1)]
-    text = (out / outputs.SERIES_FILE).read_text()
-    for name in outputs.FIELD_UNITS:
+    assert _times(out / results.SERIES_FILE) == [float(k) for k in range(1, outer + 1)]
+    text = (out / results.SERIES_FILE).read_text()
+    for name in postprocess.FIELD_UNITS:
         assert f'Attribute Name="{name}"' in text, name
     steps = [s["load_factor"] for s in summary["steps"]]
-    assert _times(out / outputs.STEP_SERIES_FILES["forming"]) == pytest.approx(steps)
+    assert _times(out / results.STEP_SERIES_FILES["forming"]) == pytest.approx(steps)
 
 
+@SERIAL
 @pytest.mark.parametrize(
     ("args", "message"),
     [
@@ -345,6 +358,31 @@ def test_refused_option_is_one_line_exit_2(args, message, tmp_path: Path) -> Non
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and message in lines[0], proc.stderr
     assert not out.exists() or not os.listdir(out)
+
+
+def test_unused_petsc_options(comm: MPI.Comm) -> None:
+    """Options PETSc reads are used; a misspelt one, and one for a solver not in use, are not."""
+    from petsc4py import PETSc
+
+    from solver import simulation
+
+    prefix = "wwreliability_"
+    options = {"snes_max_it": "3", "snes_rtoll": "1e-3", "ksp_type": "preonly",
+               "pc_hypre_type": "boomeramg"}  # fmt: skip
+    db = PETSc.Options()
+    for key, value in options.items():
+        db[prefix + key] = value
+    snes = PETSc.SNES().create(comm)
+    try:
+        snes.setOptionsPrefix(prefix)
+        snes.setFromOptions()
+        snes.getKSP().setFromOptions()
+        assert snes.getTolerances()[3] == 3
+        assert simulation.unused_petsc_options(prefix, options) == ["snes_rtoll", "pc_hypre_type"]
+    finally:
+        snes.destroy()
+        for key in options:
+            db.delValue(prefix + key)
 
 
 def test_run_refuses_what_a_kind_cannot_honour() -> None:
@@ -388,6 +426,7 @@ def test_on_step_counts_the_outer_steps_of_a_forming_run() -> None:
 # --- container ---------------------------------------------------------------------------------
 
 
+@SERIAL
 def test_version() -> None:
     """--version prints warpweft, DOLFINx, PETSc, petsc4py, gmsh, Python and pyvista, as the
     modules say."""

@@ -1,7 +1,8 @@
-"""Outputs: the figures of merit (summary.json) and the fields for ParaView (XDMF).
+"""The result folder: its file names, and writing them atomically.
 
 Everything is written under a temporary name in the output folder and renamed into place at
-the end, so that an interrupted or failed run leaves earlier results intact.
+the end, so that an interrupted or failed run leaves earlier results intact (:class:`OutputDir`:
+the folder's lock, the commit, signals held back during it, the names of a failed run's files).
 """
 
 from __future__ import annotations
@@ -18,18 +19,16 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-import basix.ufl
 import numpy as np
-import ufl
-from dolfinx import fem, io, la
+from dolfinx import fem, io
 from mpi4py import MPI
 
 from .config import InputError
-from .model import TwoLayerModel
+from .postprocess import solution_fields
 
 FIELDS_FILE = "fields.xdmf"
 CHECKPOINT_FILE = "checkpoint.bp"  # adios4dolfinx: the fields that solver.load reads back
-RESTART_DIR = "restart"  # a forming run's state after its last completed step (solver/forming.py)
+RESTART_DIR = "restart"  # a forming run's state after its last completed step (solver/restart.py)
 # VTX (ADIOS2) for ParaView, one file per element shared by its fields
 VTX_FILES = {"vector": "fields_vector.bp", "nodal": "fields_nodal.bp", "cell": "fields_cell.bp"}
 SERIES_FILE = "outer_iterations.xdmf"  # output.series = true: one time value per outer step
@@ -37,234 +36,6 @@ SERIES_FILE = "outer_iterations.xdmf"  # output.series = true: one time value pe
 STEP_SERIES_FILES = {"forming": "forming.xdmf", "draping": "draping.xdmf"}
 SUMMARY_FILE = "summary.json"
 FAILED_SUMMARY_FILE = "summary.FAILED.json"  # a run that did not converge: beside the results
-
-
-# --- figures of merit -------------------------------------------------------------------------
-
-
-def _sum(comm: MPI.Comm, form: fem.Form) -> float:
-    return float(comm.allreduce(fem.assemble_scalar(form), op=MPI.SUM))
-
-
-def _boundary_test_function(model: TwoLayerModel, boundary: str, comp: int) -> fem.Function:
-    """1 on the ``comp`` component of both layers on ``boundary``, 0 elsewhere."""
-    w = fem.Function(model.V)
-    facets = model.plate.facets(boundary)
-    for layer in (1, 2):
-        sub = model.component_space(layer, comp)
-        dofs = fem.locate_dofs_topological(sub, model.mesh.topology.dim - 1, facets)
-        w.x.array[dofs] = 1.0
-    return w
-
-
-def reaction(model: TwoLayerModel, boundary: str) -> dict[str, float]:
-    """Total force of both layers on a boundary, in N: the residual tested with a unit field."""
-    comm = model.mesh.comm
-    out = {}
-    for comp, name in enumerate("xy"):
-        w = _boundary_test_function(model, boundary, comp)
-        out[name] = _sum(comm, fem.form(ufl.action(model.residual_ufl, w)))
-    return out
-
-
-def slip_area_fraction(model: TwoLayerModel) -> float:
-    """The fraction of the plate's area where the layers slide, counted at the friction's own
-    points: |u¹ − u²| ≥ ε at the Gauss points, or exact friction's active set at the vertices
-    (``slip_area_fraction`` of summary.json; ``slip_area_points`` names the set)."""
-    comm = model.mesh.comm
-    dxf = model.dx_friction
-    area = _sum(comm, fem.form(fem.Constant(model.mesh, 1.0) * dxf))
-    return _sum(comm, fem.form(model.sliding() * dxf)) / area
-
-
-def summarise(model: TwoLayerModel) -> dict[str, Any]:
-    """The summary figures of the current solution (the same on every rank)."""
-    comm = model.mesh.comm
-    prm = model.params
-    dx = model.dx
-    area = _sum(comm, fem.form(fem.Constant(model.mesh, 1.0) * dx))
-    slip = model.slip
-    dxf = model.dx_friction
-    area_f = _sum(comm, fem.form(fem.Constant(model.mesh, 1.0) * dxf))
-    # the slip that clearly exceeds the regularisation: the stick zone's points sit below ε
-    threshold = CLEAR_SLIP_FACTOR * prm.eps
-    clear = ufl.conditional(ufl.ge(ufl.dot(slip, slip), threshold**2), 1.0, 0.0)
-
-    bar = interpolate(model.W, slip, "slip vector")
-    nodal = bar.x.array.reshape(-1, 2)[: model.W.dofmap.index_map.size_local]
-    max_slip = comm.allreduce(float(np.linalg.norm(nodal, axis=1).max(initial=0.0)), op=MPI.MAX)
-
-    p_owned = model.p.x.array[: model.p.function_space.dofmap.index_map.size_local]
-    phi = _owned(shear_angle_field(model), model.Q)
-    reactions = {name: reaction(model, name) for name in model.plate.tags}  # by boundary name
-    summary = {
-        "reactions": reactions,
-        "reaction_right": reactions["loaded"],
-        "reaction_left": reactions["clamped"],
-        "max_slip": max_slip,
-        "slip_area_fraction": slip_area_fraction(model),
-        "slip_area_points": "vertices" if model.nodal else "quadrature",
-        "clear_slip_area_fraction": _sum(comm, fem.form(clear * dxf)) / area_f,
-        "clear_slip_threshold_mm": CLEAR_SLIP_FACTOR * float(prm.eps.value),
-        "pressure": {
-            "min": comm.allreduce(float(p_owned.min(initial=np.inf)), op=MPI.MIN),
-            "max": comm.allreduce(float(p_owned.max(initial=-np.inf)), op=MPI.MAX),
-            "mean": _sum(comm, fem.form(model.p * dx)) / area,
-        },
-        "shear_angle_deg": {  # phi at the cell centres, the field of shear_angle*.png
-            "min": comm.allreduce(float(phi.min(initial=np.inf)), op=MPI.MIN),
-            "max": comm.allreduce(float(phi.max(initial=-np.inf)), op=MPI.MAX),
-        },
-        "coulomb": coulomb(model),
-        "elastic_energy": _sum(comm, fem.form(model.elastic)),
-        "friction_dissipation": _sum(
-            comm,
-            fem.form(prm.mu * model.p * ufl.sqrt(ufl.dot(slip, slip)) * model.dx_friction),
-        ),
-        "area": area,
-    }
-    return summary
-
-
-# clear_slip_area_fraction counts |ū| ≥ CLEAR_SLIP_FACTOR · ε (see docs/convergence.md): beside
-# a stick/slip front the stick zone's quadrature points sit just under ε, and counting |ū| ≥ ε
-# tips an O(h) strip of them over; a slip ten times ε is past that strip on every mesh
-CLEAR_SLIP_FACTOR = 10.0
-
-
-def recovered_traction(model: TwoLayerModel) -> fem.Function:
-    """σ*_T: the friction traction σ_T averaged onto the vertices (P1), by the lumped L²
-    projection σ*_i = ∫ σ_T φ_i / ∫ φ_i over the friction's quadrature.
-
-    Where the discrete traction oscillates from one row of points to the next (the stick zone
-    beside a stick/slip front) the average cancels the oscillation; where it is smooth it
-    reproduces it to O(h²).  For exact friction (vertex rule) σ*_T is −λ at the vertices."""
-    w = ufl.TestFunction(model.W)
-    dxf = model.dx_friction
-    rhs = fem.assemble_vector(fem.form(ufl.dot(model.coulomb_traction(), w) * dxf))
-    mass = fem.assemble_vector(fem.form(ufl.dot(ufl.as_vector([1.0, 1.0]), w) * dxf))
-    for vec in (rhs, mass):
-        vec.scatter_reverse(la.InsertMode.add)
-    out = fem.Function(model.W, name="sigma_T recovered [MPa]")
-    n = model.W.dofmap.index_map.size_local * model.W.dofmap.index_map_bs
-    out.x.array[:n] = rhs.array[:n] / mass.array[:n]
-    out.x.scatter_forward()
-    return out
-
-
-def friction_points(model: TwoLayerModel) -> fem.FunctionSpace:
-    """A scalar space whose dofs are the quadrature points of the friction integral: the
-    vertices (P1) for the nodal rule, else the points of the degree-2 rule."""
-    if model.nodal:
-        return model.N
-    cell = model.mesh.topology.cell_name()
-    degree = model.dx.metadata()["quadrature_degree"]
-    element = basix.ufl.quadrature_element(cell, value_shape=(), scheme="default", degree=degree)
-    return fem.functionspace(model.mesh, element)
-
-
-def coulomb(model: TwoLayerModel) -> dict[str, float]:
-    """The a-posteriori check of Coulomb's law (eqs. 7–8), at the friction's quadrature points.
-
-    σ_T (model.coulomb_traction) is the friction force per unit area on layer 1, with the
-    pressure the solve used; it is compared with μ p(u), p(u) of eq. (13) at the final u (for
-    the outer loop the two pressures differ by the last pressure change, < ε_p). Stick and slip
-    are the model's (|ū| ≥ ε, or the active set of exact friction). ``slip_misalignment`` is
-    assessed where the slip is at least ε (a smaller slip has no reliable direction):
-    1 − (−σ_T·ū)/(|σ_T||ū|) is 0 when the slip opposes the traction, ū = −γ σ_T with γ > 0.
-    """
-    comm = model.mesh.comm
-    prm = model.params
-    sigma = model.coulomb_traction()
-    slip = model.slip
-    p_u = fem.Function(model.P)
-    model.update_pressure(p_u)
-    bound = prm.mu * p_u
-    size = ufl.sqrt(ufl.dot(sigma, sigma))
-    ratio = ufl.conditional(ufl.gt(bound, 0.0), size / ufl.max_value(bound, 1e-300), 0.0)
-    sliding = model.sliding()
-    assessed = ufl.And(ufl.gt(sliding, 0.5), ufl.ge(ufl.dot(slip, slip), prm.eps**2))
-    cosine = -ufl.dot(sigma, slip) / (
-        ufl.max_value(size, 1e-150) * ufl.sqrt(ufl.max_value(ufl.dot(slip, slip), 1e-300))
-    )
-    points = friction_points(model)
-    n = points.dofmap.index_map.size_local
-
-    def at_points(expr) -> np.ndarray:
-        return interpolate(points, expr, "check").x.array[:n]
-
-    stick_slip = at_points((1.0 - sliding) * ufl.sqrt(ufl.dot(slip, slip)))
-    misalignment = at_points(ufl.conditional(assessed, 1.0 - cosine, 0.0))
-    dxf = model.dx_friction
-    area = _sum(comm, fem.form(fem.Constant(model.mesh, 1.0) * dxf))
-    slip_fraction = _sum(comm, fem.form(sliding * dxf)) / area
-    return {
-        "max_traction_ratio": comm.allreduce(float(at_points(ratio).max(initial=0.0)), MPI.MAX),
-        "stick_fraction": _sum(comm, fem.form((1.0 - sliding) * dxf)) / area,
-        "slip_fraction": slip_fraction,
-        "slip_misalignment": comm.allreduce(float(misalignment.max(initial=0.0)), MPI.MAX),
-        "max_stick_slip": comm.allreduce(float(stick_slip.max(initial=0.0)), MPI.MAX),
-        "points": "vertices" if model.nodal else "quadrature",
-    }
-
-
-# --- fields -----------------------------------------------------------------------------------
-
-
-def interpolate(space: fem.FunctionSpace, expr, name: str) -> fem.Function:
-    """A Function of ``space`` interpolating the UFL expression ``expr``."""
-    f = fem.Function(space, name=name)
-    f.interpolate(fem.Expression(expr, space.element.interpolation_points()))
-    f.x.scatter_forward()
-    return f
-
-
-def _owned(f: fem.Function, space: fem.FunctionSpace) -> np.ndarray:
-    """The values of ``f`` at the dofs this rank owns."""
-    index_map = space.dofmap.index_map
-    return f.x.array[: index_map.size_local * space.dofmap.index_map_bs]
-
-
-def shear_angle_field(model: TwoLayerModel) -> fem.Function:
-    """φ in degrees at the cell centres (DG0)."""
-    from .model import shear_angle
-
-    return interpolate(model.Q, shear_angle(model.u1, model.u2, R=model.R), "shear_angle")
-
-
-# The fields of a solution, by the names they carry in every file (no spaces, so that ParaView,
-# meshio and adios4dolfinx read them back), with their units; docs/api.md has the same table.
-FIELD_UNITS = {
-    "u1": "mm, layer 1 (weft) displacement",
-    "u2": "mm, layer 2 (warp) displacement",
-    "slip": "mm, the slip vector u1 - u2",
-    "sliding": "1 where the layers slide (the model's stick/slip test at the node), 0 where "
-    "they stick",
-    "p": "MPa, the contact pressure",
-    "shear_angle": "degrees, the shear angle phi between the layers' fibres (per cell)",
-    "sigma_T": "MPa, the friction traction on layer 1",
-}
-
-
-def fields(model: TwoLayerModel) -> list[fem.Function]:
-    """The fields written for ParaView and the checkpoint, named as in :data:`FIELD_UNITS`."""
-    u1 = interpolate(model.W, model.u1, "u1")
-    u2 = interpolate(model.W, model.u2, "u2")
-    bar = interpolate(model.W, model.slip, "slip")
-    indicator = interpolate(model.N, model.sliding(), "sliding")
-    p = model.p.copy()
-    p.name = "p"
-    phi = shear_angle_field(model)
-    traction = interpolate(model.W, model.coulomb_traction(), "sigma_T")
-    return [u1, u2, bar, indicator, p, phi, traction]
-
-
-def solution_fields(model) -> list[fem.Function]:
-    """The fields of ``model`` for ParaView: its own ``output_fields()`` (a model in space has
-    them), else :func:`fields`."""
-    own = getattr(model, "output_fields", None)
-    return own() if own is not None else fields(model)
-
 
 # --- writing, atomically ----------------------------------------------------------------------
 

@@ -1,0 +1,86 @@
+"""Post-processing (solver/postprocess.py), in process, serially and under ``mpirun -n 2``.
+
+The a-posteriori check of Coulomb's law (eqs. 7–8) on the solutions of the shipped cases: σ_T is
+the friction force per unit area on layer 1; at every quadrature point of the friction integral
+|σ_T| ≤ μ p(u), and where the layers slide the slip opposes it (ū = −γ σ_T, γ > 0).  The fields'
+stick/slip indicator is the model's."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from mpi4py import MPI
+
+from solver import config, postprocess, simulation
+
+SMALL = {"plate.nx": 12, "plate.ny": 6, "material.theta": 30.0}
+# paper-slip with a tenth of its pressure: most of the small plate slides, some of it sticks
+SLIDING = {**SMALL, "contact.eta": 0.187}
+
+
+def _solve(case: str, overrides: dict) -> simulation.Simulation:
+    return simulation.run(config.load(case).with_overrides(overrides), quiet=True)
+
+
+@pytest.mark.parametrize(
+    ("case", "overrides"),
+    [
+        ("paper", SMALL),
+        ("paper-slip", SMALL),
+        ("paper-slip", SLIDING),
+        ("paper-slip", {**SLIDING, "contact.friction": "exact"}),
+        ("paper-slip", {**SLIDING, "contact.friction_quadrature": "vertex"}),
+    ],
+    ids=["paper", "paper-slip", "sliding", "sliding-exact", "sliding-vertex"],
+)
+def test_coulomb_law_holds(case: str, overrides: dict) -> None:
+    sim = _solve(case, overrides)
+    c = sim.summary["coulomb"]
+    tol = sim.cfg["solver"]["outer_tol"]  # σ_T used the pressure of the last solve, not p(u)
+    assert 0.0 <= c["max_traction_ratio"] <= 1.0 + tol
+    assert c["stick_fraction"] + c["slip_fraction"] == pytest.approx(1.0, abs=1e-12)
+    assert 0.0 <= c["slip_fraction"] <= 1.0
+    assert c["slip_misalignment"] <= 1e-8
+    if "contact.eta" in overrides:  # the sliding variant: both zones present
+        assert 0.0 < c["slip_fraction"] < 1.0
+        # where it slides, the traction is saturated: |σ_T| = μ p up to the pressure update
+        assert c["max_traction_ratio"] == pytest.approx(1.0, abs=tol)
+    if sim.model.exact:
+        # stick rows of the semismooth Newton read r ū_i w_i = residual: ū = 0 to solver tol
+        model = sim.model
+        n = model.P.dofmap.index_map.size_local
+        w_min = MPI.COMM_WORLD.allreduce(model._lumped_mass.array[:n].min(), op=MPI.MIN)
+        bound = sim.summary["history"][-1]["residual"] / (model.augmentation.value * w_min)
+        assert c["max_stick_slip"] <= bound
+    else:
+        assert c["max_stick_slip"] < sim.cfg["contact"]["eps"]
+
+
+def test_traction_is_written_and_opposes_the_slip() -> None:
+    sim = _solve("paper-slip", SLIDING)
+    by_name = {f.name: f for f in postprocess.fields(sim.model)}
+    sigma = by_name["sigma_T"].x.array.reshape(-1, 2)
+    slip = by_name["slip"].x.array.reshape(-1, 2)
+    power = -np.einsum("ij,ij->i", sigma, slip)  # −σ_T·ū: the friction dissipates
+    assert power.min(initial=0.0) >= -1e-12 * np.abs(power).max(initial=1.0)
+    assert MPI.COMM_WORLD.allreduce(float(power.max(initial=0.0)), op=MPI.MAX) > 0.0
+
+
+@pytest.mark.parametrize("friction", ["regularised", "exact"])
+def test_sliding_field_is_the_model_s_test(friction: str) -> None:
+    """The 'sliding' field holds model.sliding() at the nodes: for the regularised friction
+    |ū| ≥ ε there, and some nodes slide and some stick on the sliding variant."""
+    sim = _solve("paper-slip", {**SLIDING, "contact.friction": friction})
+    model = sim.model
+    by_name = {f.name: f for f in postprocess.fields(model)}
+    n = model.N.dofmap.index_map.size_local
+    field = by_name["sliding"].x.array[:n]
+    expected = postprocess.interpolate(model.N, model.sliding(), "expected").x.array[:n]
+    assert np.array_equal(field, expected)
+    if friction == "regularised":
+        slip = by_name["slip"].x.array.reshape(-1, 2)[:n]  # W and N number the nodes alike
+        eps = float(model.params.eps.value)
+        assert np.array_equal(field, (np.linalg.norm(slip, axis=1) >= eps).astype(float))
+    comm = MPI.COMM_WORLD
+    assert comm.allreduce(float(field.max(initial=0.0)), op=MPI.MAX) == 1.0
+    assert comm.allreduce(float(field.min(initial=1.0)), op=MPI.MIN) == 0.0
