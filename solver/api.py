@@ -146,7 +146,7 @@ def run(
     finally:  # leave PETSc's options database as the caller had it
         for key in set(db.getAll()) - set(before):
             db.delValue(key)
-    functions = postprocess.fields(sim.model)
+    functions = postprocess.solution_fields(sim.model)  # a model in space has its own
     return Result(
         summary=sim.summary,
         fields={f.name: f for f in functions},

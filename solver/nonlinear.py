@@ -361,14 +361,20 @@ def _petsc_value(value: Any) -> str:
 
 
 @dataclass
-class OuterResult:
-    """What the outer loop did: one entry of ``history`` per outer step."""
+class RunResult:
+    """What a solve did, static or stepped: one entry of ``history`` per outer step of the
+    pressure loop, in order (for a stepped run, of every load step tried, a cut one's too);
+    ``steps``: the accepted load steps of a stepped run (:func:`solver.simulation.solve_steps`);
+    ``cuts``: how often a load step was halved."""
 
-    converged: bool
+    converged: bool = False
     history: list[dict[str, Any]] = field(default_factory=list)
+    steps: list[dict[str, Any]] = field(default_factory=list)
+    cuts: int = 0
 
     @property
     def newton_iterations(self) -> list[int]:
+        """The Newton iterations of each outer step."""
         return [h["newton_iterations"] for h in self.history]
 
 
@@ -381,7 +387,7 @@ def outer_loop(
     max_outer: int | None = None,
     log: Callable[[str], None] = print,
     on_step: Callable[[int], None] | None = None,
-) -> OuterResult:
+) -> RunResult:
     """The fixed point on the pressure of §5.2: p^{k+1} = p(u^k), until the relative change in
     L² is below ``outer_tol``, in at most ``max_outer`` steps: the keys of ``solver`` (the
     ``[solver]`` table of the case), unless ``tol`` or ``max_outer`` is given.  Each solve is
@@ -395,7 +401,7 @@ def outer_loop(
     p_new = fem.Function(model.p.function_space)
     change_form = fem.form((p_new - model.p) ** 2 * ufl.dx(domain=model.mesh))
     size_form = fem.form(p_new**2 * ufl.dx(domain=model.mesh))
-    result = OuterResult(converged=False)
+    result = RunResult(converged=False)
     model.lift_boundary_values()
     for k in range(1, max_outer + 1):
         t0 = time.perf_counter()
@@ -439,7 +445,7 @@ def outer_loop(
 
 def coupled_solve(
     model: TwoLayerModel, newton: NewtonSolver, *, log: Callable[[str], None] = print
-) -> OuterResult:
+) -> RunResult:
     """p = p(u) inside the residual (contact.pressure = "coupled"): one Newton solve with the
     full, non-symmetric Jacobian, from the lifted boundary values and p = η; no outer loop.
 
@@ -461,7 +467,7 @@ def coupled_solve(
         "residual": fnorm,
         "time_s": time.perf_counter() - t0,
     }
-    result = OuterResult(converged=reason > 0, history=[step])
+    result = RunResult(converged=reason > 0, history=[step])
     if reason <= 0:
         raise ConvergenceError(
             f"coupled Newton did not converge: {failure(newton, its, reason, fnorm)}",

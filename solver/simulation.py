@@ -7,7 +7,7 @@ This is the API that the command line, the demos and the tests share::
     sim.summary["slip_area_fraction"]
 
 One driver serves every kind of run, with one contract (:func:`run`) and one result
-(:class:`RunResult`):
+(:class:`~solver.nonlinear.RunResult`):
 
 * **static** (``forming.steps = 0``): the paper's problem, solved once by the pressure loop of
   §5.2 (or with p(u) inside Newton, ``contact.pressure = "coupled"``);
@@ -40,28 +40,12 @@ from .nonlinear import (
     ConvergenceError,
     NewtonSolver,
     PrimalDualNewtonSolver,
+    RunResult,
     SubstitutionSolver,
     coupled_solve,
     outer_loop,
     progress_monitor,
 )
-
-
-@dataclass
-class RunResult:
-    """What a run did.  ``history``: every outer step of the pressure loop in order (for a
-    stepped run, of every load step tried, a cut one's too); ``steps``: the accepted load steps
-    (none for a static run); ``cuts``: how often a load step was halved."""
-
-    converged: bool = False
-    history: list[dict[str, Any]] = field(default_factory=list)
-    steps: list[dict[str, Any]] = field(default_factory=list)
-    cuts: int = 0
-
-    @property
-    def newton_iterations(self) -> list[int]:
-        """The Newton iterations of each outer step."""
-        return [h["newton_iterations"] for h in self.history]
 
 
 @dataclass
@@ -82,6 +66,7 @@ class Steps(Protocol):
     # set_load(t), lift_boundary_values(), update_pressure(target), accept_step()
     series_file: str  # the ParaView time series of the steps, in the output folder
     restartable: bool  # whether --restart can continue it (solver/restart.py)
+    shots: list  # what the restart state keeps besides the fields (forming's map snapshots)
     n_cells: int
 
     def header(self, *, dofs: int, ranks: int) -> str: ...
@@ -91,6 +76,7 @@ class Steps(Protocol):
     def series_time(self, record: dict[str, Any]) -> float: ...
     def series_fields(self) -> list[Any]: ...
     def accepted(self, record: dict[str, Any], *, snapshots: bool) -> None: ...
+    def restore(self, shots: list, t: float) -> None: ...
     def summary(self, result: RunResult) -> dict[str, Any]: ...
     def figures(self, result: RunResult, folder: Path) -> None: ...
     def report(self, summary: dict[str, Any]) -> str | None: ...
@@ -107,7 +93,8 @@ def logger(comm: MPI.Comm, *, quiet: bool = False) -> Callable[[str], None]:
 
 
 def kind(cfg: Config) -> str:
-    """ "static", "forming" (forming.steps >= 1) or "draping" (draping.stroke > 0)."""
+    """The kind of run ``cfg`` asks for: "static", "forming" (forming.steps >= 1) or "draping"
+    (draping.stroke > 0)."""
     if cfg["draping"]["stroke"] > 0:
         return "draping"
     return "forming" if cfg["forming"]["steps"] > 0 else "static"
@@ -125,7 +112,7 @@ def build_model(
     return TwoLayerModel(mesh, cfg, body_forces=body_forces, **kwargs)
 
 
-# the model of each kind of run, and what its constructor takes besides (plate, cfg)
+# the model of each kind of run: its constructor's keywords are what model_options may hold
 _MODELS = {
     "static": TwoLayerModel,
     "forming": forming.FormingModel,
@@ -133,10 +120,9 @@ _MODELS = {
 }
 
 
-def _refuse(
-    what: str, *, body_forces, model_options, initial, restart
-) -> None:  # one line each, before anything is built
-    """The options of :func:`run` that this kind of run cannot honour."""
+def _refuse(what: str, *, body_forces, model_options, initial, restart) -> None:
+    """Refuse, in one line, the options of :func:`run` that this kind of run cannot honour
+    (before anything is built)."""
     takes = {
         name
         for name, p in inspect.signature(_MODELS[what].__init__).parameters.items()
@@ -342,7 +328,7 @@ def _run_static(
         assembly_s = newton.assemble_time
         inner_name = type(newton).__name__
         newton.destroy()
-    result = RunResult(converged=outer.converged, history=outer.history)
+    result = outer
     sim = Simulation(cfg=cfg, model=model, result=result)
     sim.summary = {
         "converged": result.converged,

@@ -1,6 +1,7 @@
-"""The inner solvers (solver/nonlinear.py) and the benchmark: primal-dual Newton and the paper's successive
-substitution (eq. 25) give plain Newton's answer; the primal-dual tangent is Newton's where
-λ = μp ū/|ū| and the substitution operator where λ = 0; ``bench --quick`` writes its JSON."""
+"""The inner solvers (solver/nonlinear.py) and the benchmark: primal-dual Newton and the paper's
+successive substitution (eq. 25) give plain Newton's answer; the primal-dual tangent is Newton's
+where λ = μp ū/|ū| and the substitution operator where λ = 0; ``bench --quick`` writes its
+JSON; Newton's tolerance and the outer loop's [solver] table."""
 
 from __future__ import annotations
 
@@ -168,3 +169,29 @@ def test_bench_quick(tmp_path):
         "growth_exponent",
     ):
         assert key in data["targets"]
+
+
+def test_set_atol_and_the_solver_table():
+    """NewtonSolver.set_atol sets SNES's absolute tolerance and keeps the others; outer_loop
+    reads outer_tol and max_outer from the [solver] table, and tol= and max_outer= override
+    them (max_outer = 1 on a case that needs more outer steps fails)."""
+    from solver.nonlinear import ConvergenceError, outer_loop
+
+    cfg = config.load("paper-slip").with_overrides(SMALL)
+    model = simulation.build_model(cfg)
+    newton = NewtonSolver(model.residual, model.jacobian, model.u, model.bcs)
+    try:
+        before = newton.snes.getTolerances()
+        newton.set_atol(1e-7)
+        rtol, atol, stol, max_it = newton.snes.getTolerances()
+        assert newton.atol == atol == 1e-7
+        assert (rtol, stol, max_it) == (before[0], before[2], before[3])
+        result = outer_loop(model, newton, cfg["solver"], log=lambda _: None)
+        assert result.converged and 1 < len(result.history) <= cfg["solver"]["max_outer"]
+        assert result.history[-1]["pressure_change"] < cfg["solver"]["outer_tol"]
+        model.u.x.array[:] = 0.0
+        model.p.x.array[:] = cfg["contact"]["eta"]
+        with pytest.raises(ConvergenceError, match="did not converge in 1 outer steps"):
+            outer_loop(model, newton, cfg["solver"], max_outer=1, log=lambda _: None)
+    finally:
+        newton.destroy()

@@ -407,14 +407,14 @@ def test_run_refuses_what_a_kind_cannot_honour() -> None:
 def test_on_step_counts_the_outer_steps_of_a_forming_run() -> None:
     """on_step(model, k) is called after every outer step of every load step, k = 1, 2, ...;
     the result is the one RunResult type, its history those outer steps."""
-    from solver import config, forming, simulation
+    from solver import config, forming, nonlinear, simulation
 
     cfg = config.load("bias-extension").with_overrides(
         {"plate.nx": 8, "plate.ny": 4, "forming.steps": 2}
     )
     calls = []
     sim = simulation.run(cfg, quiet=True, on_step=lambda model, k: calls.append((model, k)))
-    assert isinstance(sim.result, simulation.RunResult)
+    assert isinstance(sim.result, nonlinear.RunResult)
     assert isinstance(sim.model, forming.FormingModel)
     assert [k for _, k in calls] == list(range(1, len(sim.result.history) + 1))
     assert all(model is sim.model for model, _ in calls)
