@@ -2,9 +2,9 @@
 
 A checkpoint holds the mesh, each Function under its name, and as attributes the element of
 each (family, degree, value shape, discontinuous), so that :func:`read` rebuilds the spaces and
-Functions on any number of ranks.  The forming driver (solver/forming.py) uses :func:`write` for
-its restart state at every load step; ``run`` writes the final fields with it (``checkpoint.bp``,
-which :func:`solver.load` reads).
+Functions on any number of ranks.  The restart state of a forming run (solver/restart.py) is
+written with :func:`write` at every load step; ``run`` writes the final fields with it
+(``checkpoint.bp``, which :func:`solver.load` reads).
 """
 
 from __future__ import annotations

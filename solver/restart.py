@@ -1,9 +1,10 @@
 """Restart of a forming run: its state after the last completed load step, and reading it back.
 
-A forming run (solver/forming.py) writes, after every accepted step, ``DIR/restart/``: the
-fields that carry the loading history (u, u at the last two steps, the irreversible slip ū_p, the
-pressure p) as an adios4dolfinx checkpoint ``state.bp``, and the driver's scalars (load factor,
-increment, the step records) in ``state.json``, written last.  The folder lives beside the
+A forming run writes, after every accepted step (:func:`solver.simulation.run_steps`),
+``DIR/restart/``: the fields that carry the loading history (u, u at the last two steps, the
+irreversible slip ū_p, the pressure p) as an adios4dolfinx checkpoint ``state.bp``, and the
+driver's scalars (load factor, increment, the step records and outer steps) in ``state.json``,
+written last.  The folder lives beside the
 run's temporary folder, not in it, so that it survives an interrupt (SIGTERM, Ctrl-C, a crash);
 the commit of a finished run removes it.  ``warpweft run CASE --restart DIR`` continues from it
 on a mesh built as the first run's (the same case, the same gmsh call), on any number of ranks.
