@@ -5,8 +5,9 @@ With ``solver.grid_sequence = N`` (``--grid-sequence N``) the case is first solv
 over by :func:`solver.transfer.carry_state`, and the case's own mesh last.  The stick/slip front
 is then nearly in place when the fine Newton starts, so the fine mesh's Newton steps stop growing
 with the mesh, and the coarse solves cost a fraction (about 1/4 + 1/16 + …) of a fine one.  The
-answer is the fine mesh's, to the same Newton tolerance; only the starting point changes.  The
-coarse meshes are solved to looser tolerances (COARSE_OUTER_TOL, COARSE_ATOL_FACTOR).
+answer is the fine mesh's, to the same Newton tolerance (a cold start's); only the starting point
+changes.  The coarse meshes are solved to looser tolerances (COARSE_OUTER_TOL,
+COARSE_ATOL_FACTOR).
 
 Static runs on a generated mesh only: a forming or draping run steps in load instead, and a
 user's .msh cannot be coarsened.

@@ -280,8 +280,6 @@ def _run_static(
     t0 = time.perf_counter()
     model = build_model(cfg, comm=comm, body_forces=body_forces, plate=plate, **model_options)
     refuse_rigid_motions(model)
-    if initial is not None:
-        initial(model)
     dofs = model.V.dofmap.index_map.size_global * model.V.dofmap.index_map_bs
     log(
         f"warpweft: case {cfg.name}, {dofs} unknowns on {comm.size} rank(s), "
@@ -291,6 +289,12 @@ def _run_static(
     _fault_hook(comm)
     options = {**cfg["solver"]["petsc"], **(petsc_options or {})}
     newton = inner_solver(model, cfg, options=options)
+    if initial is not None:
+        # A warm start keeps a cold start's tolerance, scaled by |F(u₀)| at the lifted boundary
+        # values: the same answer, not a tighter one chasing the small residual of a good guess.
+        model.lift_boundary_values()
+        newton.set_atol(max(cfg["solver"]["atol_factor"] * newton.residual_norm(), 1e-300))
+        initial(model)
     if not quiet:
         progress_monitor(newton, model, log)
     comm.Barrier()
