@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import itertools
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -162,10 +162,7 @@ class NewtonSolver:
         if self.atol is None:
             # Absolute tolerance scaled by the load: |F(u₀)| with u₀ the lifted boundary values.
             # A relative one would chase round-off after a warm start, where |F(u₀)| is tiny.
-            scale = self.residual_norm()
-            self.atol = max(self.atol_factor * scale, 1e-300)
-            rtol, _, stol, max_it = self.snes.getTolerances()
-            self.snes.setTolerances(atol=self.atol, rtol=rtol, stol=stol, max_it=max_it)
+            self.set_atol(max(self.atol_factor * self.residual_norm(), 1e-300))
         self.u.x.petsc_vec.copy(self.x)
         self.snes.solve(None, self.x)
         self.linear_iterations += self.snes.getLinearSolveIterations()
@@ -176,6 +173,13 @@ class NewtonSolver:
         if stalled and fnorm <= self.roundoff_floor():
             reason = CONVERGED_ROUNDOFF  # no descent left: the residual is round-off
         return self.snes.getIterationNumber(), reason, fnorm
+
+    def set_atol(self, atol: float) -> None:
+        """Newton's absolute tolerance on |F|, for this and the later solves (the other SNES
+        tolerances stay as they are)."""
+        self.atol = atol
+        rtol, _, stol, max_it = self.snes.getTolerances()
+        self.snes.setTolerances(atol=self.atol, rtol=rtol, stol=stol, max_it=max_it)
 
     def set_near_nullspace(self, space: PETSc.NullSpace) -> None:
         """The near-nullspace of the preconditioning matrix, for algebraic multigrid."""
@@ -307,9 +311,10 @@ class PrimalDualNewtonSolver(NewtonSolver):
     The friction force λ (at the quadrature points) is an iterate of its own: before each
     Jacobian it is linearised from the previous iterate and projected onto |λ| ≤ μp, and the
     Jacobian (:func:`primal_dual`) uses it in :func:`friction.dual_friction_tangent`.  Primal
-    Newton (λ = μp ū/|ū|) has a tangent with no stiffness along the slip direction, and the bt
-    line search then takes tiny steps (docs/performance.md compares the step counts).
-    The residual, its tolerance and so the answer are those of Newton.
+    Newton (λ = μp ū/|ū|) has no stiffness along the slip direction where a point has just
+    started to slide, so its bt line search takes tiny steps there; the primal–dual tangent keeps
+    that stiffness (the step counts of both are in benchmarks/README.md).  The residual, its
+    tolerance and so the answer are those of Newton.
     """
 
     # The Jacobian is symmetric positive definite: MUMPS Cholesky (half LU's work), and CG
@@ -398,9 +403,11 @@ def progress_monitor(
     every: float = 2.0,
 ) -> None:
     """Print Newton's progress inside a long solve: iteration, |F|, the norm of the step, the
-    Krylov iterations and the slip area (|ū| ≥ ε, as in summary.json), at most once per
-    ``every`` seconds (rank 0 decides, so that every rank takes part in the norms)."""
+    Krylov iterations and the slip area (the model's ``sliding()``, as in summary.json, if it
+    has one), at most once per ``every`` seconds (rank 0 decides, so that every rank takes part
+    in the norms)."""
     comm = model.mesh.comm
+    sliding = getattr(model, "sliding", None)
     state: dict[str, Any] = {"last": time.perf_counter(), "start": time.perf_counter()}
 
     def monitor(snes: PETSc.SNES, its: int, fnorm: float) -> None:
@@ -411,21 +418,21 @@ def progress_monitor(
         if not comm.bcast(now - state["last"] >= every, root=0):
             return
         state["last"] = now
-        if "slip" not in state:  # compiled on first use: short solves never pay for it
-            eps = model.params.eps
-            slides = ufl.conditional(ufl.ge(ufl.dot(model.slip, model.slip), eps**2), 1.0, 0.0)
-            state["slip"] = fem.form(slides * model.dx)
+        if "slip" not in state and sliding is not None:  # compiled on first use
+            dxf = model.dx_friction
+            state["slip"] = fem.form(sliding() * dxf)
             state["area"] = comm.allreduce(
-                fem.assemble_scalar(fem.form(fem.Constant(model.mesh, 1.0) * model.dx)),
-                op=MPI.SUM,
+                fem.assemble_scalar(fem.form(fem.Constant(model.mesh, 1.0) * dxf)), op=MPI.SUM
             )
-        newton._copy_in(snes.getSolution())
-        slip = comm.allreduce(fem.assemble_scalar(state["slip"]), op=MPI.SUM) / state["area"]
+        slip = ""
+        if sliding is not None:
+            newton._copy_in(snes.getSolution())
+            area = comm.allreduce(fem.assemble_scalar(state["slip"]), op=MPI.SUM) / state["area"]
+            slip = f", slip area {100 * area:.2f} %"
         step = snes.getSolutionUpdate().norm()
         log(
             f"  newton {its:3d}: |F| = {fnorm:.3e} (atol {newton.atol:.1e}), |du| = {step:.2e}, "
-            f"krylov {snes.getKSP().getIterationNumber()}, slip area {100 * slip:.2f} %, "
-            f"{now - state['start']:.0f} s"
+            f"krylov {snes.getKSP().getIterationNumber()}{slip}, {now - state['start']:.0f} s"
         )
 
     newton.snes.setMonitor(monitor)
@@ -438,33 +445,47 @@ def _petsc_value(value: Any) -> str:
 
 
 @dataclass
-class OuterResult:
-    """What the outer loop did: one entry of ``history`` per outer step."""
+class RunResult:
+    """What a solve did, static or stepped: one entry of ``history`` per outer step of the
+    pressure loop, in order (for a stepped run, of every load step tried, a cut one's too);
+    ``steps``: the accepted load steps of a stepped run (:func:`solver.simulation.solve_steps`);
+    ``cuts``: how often a load step was halved."""
 
-    converged: bool
+    converged: bool = False
     history: list[dict[str, Any]] = field(default_factory=list)
+    steps: list[dict[str, Any]] = field(default_factory=list)
+    cuts: int = 0
 
     @property
     def newton_iterations(self) -> list[int]:
+        """The Newton iterations of each outer step."""
         return [h["newton_iterations"] for h in self.history]
 
 
 def outer_loop(
     model: TwoLayerModel,
     newton: NewtonSolver,
+    solver: Mapping[str, Any] | None = None,
     *,
-    tol: float,
-    max_outer: int,
+    tol: float | None = None,
+    max_outer: int | None = None,
     log: Callable[[str], None] = print,
     on_step: Callable[[int], None] | None = None,
-) -> OuterResult:
+) -> RunResult:
     """The fixed point on the pressure of §5.2: p^{k+1} = p(u^k), until the relative change in
-    L² is below ``tol``.  Each solve is warm-started from the previous u."""
+    L² is below ``outer_tol``, in at most ``max_outer`` steps: the keys of ``solver`` (the
+    ``[solver]`` table of the case), unless ``tol`` or ``max_outer`` is given.  Each solve is
+    warm-started from the previous u; ``on_step(k)`` is called after outer step k."""
+    if tol is None or max_outer is None:
+        if solver is None:
+            raise TypeError("outer_loop needs the [solver] table, or tol and max_outer")
+        tol = solver["outer_tol"] if tol is None else tol
+        max_outer = solver["max_outer"] if max_outer is None else max_outer
     comm = model.mesh.comm
     p_new = fem.Function(model.p.function_space)
     change_form = fem.form((p_new - model.p) ** 2 * ufl.dx(domain=model.mesh))
     size_form = fem.form(p_new**2 * ufl.dx(domain=model.mesh))
-    result = OuterResult(converged=False)
+    result = RunResult(converged=False)
     model.lift_boundary_values()
     for k in range(1, max_outer + 1):
         t0 = time.perf_counter()
@@ -508,7 +529,7 @@ def outer_loop(
 
 def coupled_solve(
     model: TwoLayerModel, newton: NewtonSolver, *, log: Callable[[str], None] = print
-) -> OuterResult:
+) -> RunResult:
     """p = p(u) inside the residual (contact.pressure = "coupled"): one Newton solve with the
     full, non-symmetric Jacobian, from the lifted boundary values and p = η; no outer loop.
 
@@ -530,7 +551,7 @@ def coupled_solve(
         "residual": fnorm,
         "time_s": time.perf_counter() - t0,
     }
-    result = OuterResult(converged=reason > 0, history=[step])
+    result = RunResult(converged=reason > 0, history=[step])
     if reason <= 0:
         raise ConvergenceError(
             f"coupled Newton did not converge: {failure(newton, its, reason, fnorm)}",
