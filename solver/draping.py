@@ -529,21 +529,25 @@ def snapshot(model: DrapingModel, probes: Probes) -> dict[str, np.ndarray] | Non
 # --- the driver ----------------------------------------------------------------------------------
 
 
+def blank(cfg: Config, *, comm: MPI.Comm = MPI.COMM_WORLD) -> Plate:
+    """The blank of ``cfg``: the plate, with the shared facets of the hinge stabilisation (it
+    integrates over interior facets, also those between ranks)."""
+    p = cfg["plate"]
+    return meshing.build(
+        length=p["length"],
+        width=p["width"],
+        nx=p["nx"],
+        ny=p["ny"],
+        cell=p["cell"],
+        comm=comm,
+        shared_facet=True,
+    )
+
+
 def build_model(cfg: Config, *, comm: MPI.Comm = MPI.COMM_WORLD, plate: Plate | None = None):
     """Mesh the blank of ``cfg`` (or take ``plate``) and set up its draping model."""
     forming.check_supported(cfg)
-    if plate is None:
-        p = cfg["plate"]
-        plate = meshing.build(
-            length=p["length"],
-            width=p["width"],
-            nx=p["nx"],
-            ny=p["ny"],
-            cell=p["cell"],
-            comm=comm,
-            shared_facet=True,  # the hinge stabilisation integrates over interior facets
-        )
-    return DrapingModel(plate, cfg)
+    return DrapingModel(blank(cfg, comm=comm) if plate is None else plate, cfg)
 
 
 class Steps:

@@ -18,7 +18,7 @@ from conftest import cli
 from dolfinx import fem, la
 from mpi4py import MPI
 
-from solver import config, draping, forming, meshing, simulation
+from solver import config, draping, forming, simulation
 
 
 def _component(model, expr, comm) -> np.ndarray:
@@ -48,7 +48,7 @@ def test_flat_limit_equals_in_plane_forming(comm):
             ],
         }
     )
-    plate = meshing.from_config(cfg["plate"], comm=comm)
+    plate = draping.blank(cfg, comm=comm)  # one mesh for both models
     flat = forming.FormingModel(plate, cfg)
     a = simulation.solve_steps(forming.Steps(flat), log=_quiet)
     space = draping.DrapingModel(plate, cfg)
@@ -79,7 +79,7 @@ def test_rigid_motion_is_stress_and_slip_free(comm):
     slip, the natural pressure η; the residual of the forces vanishes."""
     cfg = _hemisphere(**{"draping.stroke": 0.0})
     cfg = cfg.with_overrides({"loading.dirichlet": []})
-    model = draping.DrapingModel(meshing.from_config(cfg["plate"], comm=comm), cfg)
+    model = draping.DrapingModel(draping.blank(cfg, comm=comm), cfg)
     axis = np.array([1.0, 2.0, 2.0]) / 3.0
     angle = math.radians(70.0)
     K = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
