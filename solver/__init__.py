@@ -14,9 +14,9 @@ primal–dual Newton, substitution, the pressure loop), :mod:`solver.linear` (th
 the iterative linear solvers), :mod:`solver.simulation` (a case end to end: the one driver of
 static and stepped runs), :mod:`solver.transfer` (a solution carried to another mesh),
 :mod:`solver.sequencing` (nested iteration from coarser meshes),
-:mod:`solver.studies` (η and ε sweeps), :mod:`solver.convergence` (mesh refinement studies,
-Richardson extrapolation), :mod:`solver.adaptivity` (the error indicator, Dörfler marking,
-adaptive refinement), :mod:`solver.forming` (finite strains, load
+:mod:`solver.studies` (η and ε sweeps, the gallery), :mod:`solver.convergence` (mesh
+refinement studies, Richardson extrapolation), :mod:`solver.adaptivity` (the error indicator,
+Dörfler marking, adaptive refinement), :mod:`solver.forming` (finite strains, load
 steps), :mod:`solver.draping` (the blank formed in space over a punch), :mod:`solver.fishnet`
 (the pin-jointed net, the kinematic check), :mod:`solver.postprocess` (the figures of merit of
 summary.json, the fields), :mod:`solver.results` (the result folder, written atomically),

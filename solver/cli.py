@@ -774,19 +774,19 @@ def _counts_text(counts: dict[str, int]) -> str:
 def cmd_figures(args: argparse.Namespace) -> int:
     from mpi4py import MPI
 
-    from . import config, figures
+    from . import config, studies
     from .nonlinear import ConvergenceError
 
     comm = MPI.COMM_WORLD
     overrides = {f"plate.{k}": getattr(args, k) for k in ("nx", "ny") if getattr(args, k)}
     try:
-        record = figures.gallery(args.out, comm=comm, overrides=overrides, quiet=args.quiet)
+        record = studies.gallery(args.out, comm=comm, overrides=overrides, quiet=args.quiet)
     except config.InputError as err:
         return _fail(str(err), EXIT_INPUT) if comm.rank == 0 else EXIT_INPUT
     except ConvergenceError as err:
         return _fail(f"{err}; no figures written", EXIT_DIVERGED) if comm.rank == 0 else 3
     if comm.rank == 0 and not args.quiet:
-        print(f"{len(record['pictures'])} pictures in {args.out}/ ({figures.FIGURES_FILE})")
+        print(f"{len(record['pictures'])} pictures in {args.out}/ ({studies.FIGURES_FILE})")
     return EXIT_OK
 
 

@@ -7,18 +7,22 @@ not depend on the order of the study.
 When Newton's line search on the |F| merit fails, the solve is repeated with the energy Π(u) as
 the merit (SNES objective): for frozen p the reduced problem minimises a convex energy, and at
 small ε the |F| merit stalls where Π still decreases (demos/eps_study.py shows where).
+
+:func:`gallery` (``warpweft figures``) solves the paper's cases and both studies and draws every
+picture of :mod:`solver.figures`.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable
+from collections.abc import Iterable, Sequence
+from pathlib import Path
 from typing import Any
 
 from dolfinx import fem
 from mpi4py import MPI
 
-from . import postprocess, simulation
+from . import config, figures, plan, postprocess, results, simulation
 from .config import Config
 from .nonlinear import NewtonSolver, outer_loop
 
@@ -198,3 +202,87 @@ def onset_bracket(rows: Iterable[dict], theta: float) -> tuple[float, float] | N
 def _row(summary: dict[str, Any]) -> dict[str, Any]:
     keys = ("theta", "eta", "mu", "eps", "reaction_x", "outer_iterations", *ROW_KEYS)
     return {k: summary[k] for k in keys}
+
+
+# --- the gallery: every picture of the paper's cases and studies in one go ---------------------
+
+THETAS = (0.0, 30.0, 45.0)
+ETAS_QUICK = (0.2, 0.5, 1.0, 1.87, 3.0, 5.0, 10.0, 100.0, 1870.0)
+EPSS = (1e-3, 1e-4, 1e-5, 1e-6, 1e-7)
+CASES = {"paper": "paper", "slip": "paper-slip"}  # picture tag -> shipped case
+FIGURES_FILE = plan.FIGURES_FILE  # the gallery's record
+
+
+def gallery(
+    out: str | Path,
+    *,
+    comm: MPI.Comm = MPI.COMM_WORLD,
+    overrides: dict[str, Any] | None = None,
+    thetas: Sequence[float] = THETAS,
+    etas: Sequence[float] = ETAS_QUICK,
+    epss: Sequence[float] = EPSS,
+    quiet: bool = False,
+) -> dict[str, Any]:
+    """Solve paper and paper-slip for each θ and draw all the pictures into ``out``, with the
+    η and ε studies; writes figures.json (colour ranges and figures of merit per picture).
+
+    One model serves every solve: θ and η are fem.Constant, so nothing is re-meshed or
+    recompiled.  paper and paper-slip differ in η (and their default θ) only (checked)."""
+    cfgs = {tag: config.load(name).with_overrides(overrides or {}) for tag, name in CASES.items()}
+    _check_same_but_eta(cfgs["paper"].data, cfgs["slip"].data)
+    log = simulation.logger(comm, quiet=quiet)
+    folder = results.OutputDir(out, comm)
+    record: dict[str, Any] = {"pictures": {}, "cases": {}}
+    try:
+        with Sweep(cfgs["paper"], comm=comm, quiet=quiet) as sweep:
+            plate = cfgs["paper"]["plate"]
+            log(f"warpweft figures: {plate['nx']} x {plate['ny']} mesh, {comm.size} rank(s)")
+            for theta in thetas:
+                for tag, cfg in cfgs.items():
+                    row = sweep.solve(theta=theta, eta=cfg["contact"]["eta"])
+                    name = f"theta{theta:g}_{tag}"
+                    ranges = figures.render(
+                        sweep.model, folder.tmp, tag=name, case=cfg.name, mesh=not record["cases"]
+                    )
+                    record["cases"][name] = row
+                    record["pictures"].update(
+                        {k: {"case": name, "range": list(v)} for k, v in ranges.items()}
+                    )
+            log("eta study")
+            eta_rows = eta_study(sweep, thetas, etas)
+            onsets = {}
+            for theta in thetas:
+                bracket = onset_bracket(eta_rows, theta)
+                if bracket is not None:
+                    onsets[theta] = sliding_onset(
+                        sweep, theta, sticks=bracket[0], slides=bracket[1], steps=4
+                    )
+            figures.on_rank0(
+                comm, figures.eta_study_plot, eta_rows, folder.tmp / "eta_study.png", onsets=onsets
+            )
+            log("eps study")
+            eps_rows = eps_study(sweep, thetas, epss, eta=cfgs["slip"]["contact"]["eta"])
+            figures.on_rank0(comm, figures.eps_study_plot, eps_rows, folder.tmp / "eps_study.png")
+        record["eta_study"] = {"rows": eta_rows, "sliding_onset": onsets}
+        record["eps_study"] = {"rows": eps_rows}
+        record["pictures"]["mesh.png"] = {}
+        record["pictures"]["eta_study.png"] = {}
+        record["pictures"]["eps_study.png"] = {}
+        folder.write_json(FIGURES_FILE, record)
+        folder.commit()
+    except BaseException:
+        folder.discard()
+        raise
+    return record
+
+
+def _check_same_but_eta(a: dict[str, Any], b: dict[str, Any]) -> None:
+    import copy
+
+    a, b = copy.deepcopy(a), copy.deepcopy(b)
+    for d in (a, b):
+        d["contact"].pop("eta")
+        d["material"].pop("theta")  # set for each picture
+        d.pop("case")
+    if a != b:
+        raise ValueError("the cases paper and paper-slip differ in more than eta and theta")

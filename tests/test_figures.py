@@ -36,10 +36,10 @@ def sim():
 
 @pytest.fixture(scope="module")
 def gallery():
-    """figures.gallery on the small mesh, one θ and short studies: every kind of picture."""
+    """studies.gallery on the small mesh, one θ and short studies: every kind of picture."""
     comm = MPI.COMM_WORLD
     out = shared_tmpdir(comm) / "gallery"
-    record = figures.gallery(
+    record = studies.gallery(
         out,
         comm=comm,
         overrides=SMALL,
@@ -211,7 +211,7 @@ def test_gallery_writes_every_picture(gallery):
     if MPI.COMM_WORLD.rank == 0:
         for name in names:
             png_is_a_picture(out / name)
-        assert (out / figures.FIGURES_FILE).is_file()
+        assert (out / studies.FIGURES_FILE).is_file()
         assert not list(out.glob(".partial-*"))
 
 
@@ -235,7 +235,7 @@ def test_gallery_colour_ranges_equal_summary_min_max(gallery):
 def test_gallery_cases_are_the_shipped_cases(gallery):
     """The reused model gives what a fresh simulation.run of paper / paper-slip gives."""
     _, record = gallery
-    for tag, name in figures.CASES.items():
+    for tag, name in studies.CASES.items():
         cfg = config.load(name).with_overrides({**SMALL, "material.theta": 45.0})
         ref = simulation.run(cfg, comm=MPI.COMM_WORLD, quiet=True).summary
         row = record["cases"][f"theta45_{tag}"]
