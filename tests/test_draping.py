@@ -196,12 +196,13 @@ def test_parallel_equals_serial(comm, hemisphere_run):
 
 @pytest.mark.serial_only
 def test_cli_hemisphere(tmp_path):
-    """The shipped case on a small mesh and a short stroke: progress lines, keys and files."""
+    """The shipped case on a small mesh and a short stroke: progress lines, keys and files;
+    --series writes every outer step of every load step (the blank's own fields)."""
     text = (resources.files("solver") / "cases" / "hemisphere.toml").read_text()
     case = tmp_path / "short.toml"
     case.write_text(re.sub(r"(?m)^stroke = [0-9.]+", "stroke = 6.0", text))
     out = tmp_path / "h"
-    args = ("--nx", "11", "--ny", "11", "--steps", "3", "--out", str(out))
+    args = ("--nx", "11", "--ny", "11", "--steps", "3", "--series", "--out", str(out))
     proc = cli("run", str(case), *args)
     assert proc.returncode == 0, proc.stderr
     lines = re.findall(r"^step +\d+: stroke .*punch force .*max gamma .*slip", proc.stdout, re.M)
@@ -222,3 +223,8 @@ def test_cli_hemisphere(tmp_path):
     assert len(s["draping"]["punch_stroke_mm"]) == len(lines)
     for name in ("draping.xdmf", "fields.xdmf", "punch_force.png", "formed_shear_angle.png"):
         assert (out / name).is_file()
+    series = (out / "outer_iterations.xdmf").read_text()
+    times = {float(t) for t in re.findall(r'<Time Value="([^"]+)"', series)}
+    assert times == {float(k) for k in range(1, len(times) + 1)}  # numbered through the steps
+    assert len(times) == s["outer_iterations"] or s["step_cuts"] > 0  # a cut step's too
+    assert 'Attribute Name="mean_u"' in series

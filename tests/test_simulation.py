@@ -330,7 +330,7 @@ def test_series_of_a_forming_run(np: int, tmp_path: Path) -> None:
     assert proc.returncode == 0, proc.stderr
     summary = json.loads((out / "summary.json").read_text())
     outer = summary["outer_iterations"]
-    assert outer >= len(summary["steps"]) == 3
+    assert outer >= len(summary["steps"]) == 3 and summary["step_cuts"] == 0
     assert _times(out / results.SERIES_FILE) == [float(k) for k in range(1, outer + 1)]
     text = (out / results.SERIES_FILE).read_text()
     for name in postprocess.FIELD_UNITS:
