@@ -217,7 +217,10 @@ EXAMPLES = {
     "demo": ["warpweft demo paper_plate", "warpweft demo eta_study --np 2"],
     "bench": ["warpweft bench --quick"],
     "docs": ["warpweft docs", "warpweft docs --out /tmp/warpweft-site"],
-    "converge": ["warpweft converge paper-slip --theta 30 --levels 4"],
+    "converge": [
+        "warpweft converge paper-slip --theta 30 --levels 4",
+        "warpweft converge bias-extension --nx 12 --ny 6 --steps 8 --steps-levels 4",
+    ],
     "test": ["warpweft test", "warpweft test -k kappa -x"],
     "shell": ["warpweft shell", "warpweft shell python3 -c 'import dolfinx'"],
 }
@@ -266,8 +269,12 @@ def _add_converge(sub: Any, run: argparse.ArgumentParser) -> None:
     for action in run._actions:  # the case options of run, shared rather than repeated
         if action.dest not in _NOT_FOR_CONVERGE and action.dest not in ADAPT_DESTS:
             converge._add_action(action)
+    converge.add_argument("--levels", type=_positive_int, help="number of meshes (default 4, >= 3)")
     converge.add_argument(
-        "--levels", type=_positive_int, default=4, help="number of meshes (default 4, >= 3)"
+        "--steps-levels",
+        type=_positive_int,
+        help="instead of meshes: N load-step sizes, forming.steps*2^k for k = 0..N-1, on the "
+        "case's mesh (a forming case; >= 3)",
     )
     converge.add_argument("--out", help="output folder (default results/CASE/convergence)")
     converge.add_argument("--np", type=_positive_int, default=1, help="MPI ranks (runs mpirun)")
@@ -655,7 +662,15 @@ def cmd_converge(args: argparse.Namespace, extra: list[str]) -> int:
     opts = petsc_options(extra)
     try:
         cfg = config.load(args.case).with_overrides(case_overrides(args))
-        convergence.check(cfg, levels=args.levels)
+        if args.steps_levels is not None and args.levels is not None:
+            raise config.InputError(
+                "--levels (meshes) and --steps-levels (load steps) are separate studies: give one"
+            )
+        if args.steps_levels is None:
+            args.levels = 4 if args.levels is None else args.levels
+            convergence.check(cfg, levels=args.levels)
+        else:
+            convergence.check_steps(cfg, steps_levels=args.steps_levels)
         out_dir = Path(args.out or plan.default_out("converge", cfg.name, cfg["output"]["dir"]))
         out = outputs.OutputDir(out_dir, comm)
     except config.InputError as err:
@@ -665,12 +680,26 @@ def cmd_converge(args: argparse.Namespace, extra: list[str]) -> int:
         if comm.rank == 0 and not args.quiet:
             print(message, flush=True)
 
-    log(
-        f"warpweft converge: case {cfg.name}, {args.levels} meshes from "
-        f"{cfg['plate']['nx']} x {cfg['plate']['ny']}, {comm.size} rank(s)"
-    )
+    plate = f"{cfg['plate']['nx']} x {cfg['plate']['ny']}"
+    if args.steps_levels is None:
+        log(
+            f"warpweft converge: case {cfg.name}, {args.levels} meshes from {plate}, "
+            f"{comm.size} rank(s)"
+        )
+    else:
+        log(
+            f"warpweft converge: case {cfg.name}, {args.steps_levels} load-step sizes from "
+            f"{cfg['forming']['steps']} steps on {plate}, {comm.size} rank(s)"
+        )
     try:
-        record = convergence.study(cfg, levels=args.levels, comm=comm, petsc_options=opts, log=log)
+        if args.steps_levels is None:
+            record = convergence.study(
+                cfg, levels=args.levels, comm=comm, petsc_options=opts, log=log
+            )
+        else:
+            record = convergence.step_study(
+                cfg, steps_levels=args.steps_levels, comm=comm, petsc_options=opts, log=log
+            )
         figures.on_rank0(comm, convergence.plot, record, out.tmp / convergence.CONVERGENCE_PICTURE)
         out.write_json(convergence.CONVERGENCE_FILE, record)
         out.commit()

@@ -15,6 +15,11 @@ The asymptotic range is checked, not assumed: the changes must keep their sign, 
 positive, and the last two observed orders (four meshes or more) must agree within 25 %.  Where
 they do not, the record says so (``"asymptotic": false`` with the reason) and gives no
 extrapolated value, only the finest mesh's value and its last change.
+
+``warpweft converge CASE --steps-levels N`` is the same study in the load step of a forming case
+(forming.steps ≥ 1): the case's mesh, s·2^k load steps for k = 0 … N − 1 (the increment Δt = 1/steps
+halves), the same orders and the same asymptotic test on the stepped quantities of the forming
+summary.  The two studies are separate: one command does one of them.
 """
 
 from __future__ import annotations
@@ -48,7 +53,20 @@ QUANTITIES = (
     "max_slip",
     "slip_band_width_mm",
 )
+# the stepped quantities of a forming run (keys of a steps_levels record; the central shear
+# angle only for the bias-extension specimen)
+STEP_QUANTITIES = (
+    "force",
+    "central_shear_angle_deg",
+    "max_shear_angle_deg",
+    "slip_fraction",
+    "friction_dissipation",
+)
 UNITS = {
+    "force": "N",
+    "central_shear_angle_deg": "deg",
+    "max_shear_angle_deg": "deg",
+    "slip_fraction": "",
     "reaction_right_x": "N",
     "friction_dissipation": "N mm",
     "slip_area_fraction": "",
@@ -170,9 +188,12 @@ def observed_orders(values: list[float], *, ratio: float = RATIO) -> list[float 
     return orders
 
 
-def extrapolate(values: list[float], *, ratio: float = RATIO) -> dict[str, Any]:
+def extrapolate(
+    values: list[float], *, ratio: float = RATIO, levels: str = "meshes"
+) -> dict[str, Any]:
     """Richardson's extrapolation of the values on meshes of ratio ``ratio``, where the observed
-    orders show the asymptotic range (see the module docstring); else the reason why not."""
+    orders show the asymptotic range (see the module docstring); else the reason why not.
+    ``levels`` names the levels in the notes ("meshes", "step sizes")."""
     orders = observed_orders(values, ratio=ratio)
     fine = values[-1]
     change = abs(values[-1] - values[-2]) if len(values) > 1 else None
@@ -185,16 +206,16 @@ def extrapolate(values: list[float], *, ratio: float = RATIO) -> dict[str, Any]:
     }
     p = orders[-1] if orders else None
     if not orders:
-        entry["note"] = "an observed order needs three meshes"
+        entry["note"] = f"an observed order needs three {levels}"
     elif change == 0.0 and abs(values[-2] - values[-3]) == 0.0:
         entry.update(value=fine, error_estimate=0.0, asymptotic=True)
-        entry["note"] = "unchanged on the last three meshes"
+        entry["note"] = f"unchanged on the last three {levels}"
     elif p is None:
         entry["note"] = "the last changes alternate in sign or vanish: no order"
     elif p <= 0.0:
         entry["note"] = f"the changes do not shrink (order {p:.2f})"
     elif len(orders) < 2 or orders[-2] is None:
-        entry["note"] = f"one order ({p:.2f}) from the last three meshes: not confirmed"
+        entry["note"] = f"one order ({p:.2f}) from the last three {levels}: not confirmed"
     elif abs(p - orders[-2]) > ORDER_AGREEMENT * p:
         entry["note"] = f"the last two orders disagree ({orders[-2]:.2f}, {p:.2f})"
     else:
@@ -245,7 +266,10 @@ def check(cfg: Config, *, levels: int) -> None:
             f"the mesh file {plate['mesh_file']!r}"
         )
     if cfg["forming"]["steps"] > 0:
-        raise InputError("converge solves the static problem; forming.steps must be 0")
+        raise InputError(
+            "converge --levels solves the static problem on finer meshes; forming.steps must be "
+            "0 (--steps-levels N studies the load step)"
+        )
     if levels < 3:
         raise InputError(f"--levels {levels}: an observed order needs at least 3 meshes")
     scale = 2 ** (levels - 1)
@@ -293,15 +317,129 @@ def study(
             f"{100 * row['clear_slip_area_fraction']:.3f} %), band = "
             f"{row['slip_band_width_mm']:.3f} mm ({row['wall_time_s']:.1f} s)"
         )
+    _orders(record, record["levels"])
+    record["wall_time_s"] = comm.allreduce(time.perf_counter() - t0, op=MPI.MAX)
+    return record
+
+
+def _orders(record: dict[str, Any], rows: list[dict[str, Any]], *, levels: str = "meshes") -> None:
+    """``observed_order``, ``observed_orders`` and ``extrapolated`` of ``record["quantities"]``
+    from the levels ``rows`` (ratio 2)."""
     record["observed_order"] = {}
     record["observed_orders"] = {}
     record["extrapolated"] = {}
-    for q in QUANTITIES:
-        values = [row[q] for row in record["levels"]]
+    for q in record["quantities"]:
+        values = [row[q] for row in rows]
         orders = observed_orders(values)
         record["observed_orders"][q] = orders
         record["observed_order"][q] = orders[-1] if orders else None
-        record["extrapolated"][q] = extrapolate(values)
+        record["extrapolated"][q] = extrapolate(values, levels=levels)
+
+
+# --- the study in the load step -----------------------------------------------------------------
+
+
+def check_steps(cfg: Config, *, steps_levels: int) -> None:
+    """Refuse a load-step study that cannot run, before any solve (InputError)."""
+    fcfg = cfg["forming"]
+    steps = fcfg["steps"]
+    if steps < 1:
+        raise InputError(
+            f"--steps-levels halves the load step of a forming case; {cfg.name} is static "
+            "(forming.steps = 0): give --steps S"
+        )
+    if cfg["draping"]["stroke"] > 0:
+        raise InputError(
+            f"--steps-levels studies the plate's forming runs; {cfg.name} is a draping case "
+            "(draping.stroke > 0)"
+        )
+    if steps_levels < 3:
+        raise InputError(f"--steps-levels {steps_levels}: an observed order needs 3 step sizes")
+    finest = steps * 2 ** (steps_levels - 1)
+    if 1.0 / finest < fcfg["min_step"] * (1 - 1e-12):
+        raise InputError(
+            f"--steps-levels {steps_levels}: the finest level's {finest} steps would make the "
+            f"increment 1/{finest} smaller than forming.min_step = {fcfg['min_step']:g}"
+        )
+
+
+def step_record(sim: simulation.Simulation, *, wall_time_s: float) -> dict[str, Any]:
+    """The stepped quantities of one forming run (one entry of ``steps_levels``): at the last
+    step the pull force (x, on the loaded boundary), the shear angles and the fraction of the
+    area that slides during that step; the friction dissipation summed over the steps."""
+    s = sim.summary
+    last = s["steps"][-1]
+    steps = sim.cfg["forming"]["steps"]
+    row = {
+        "steps": steps,
+        "dt": 1.0 / steps,
+        "accepted_steps": len(s["steps"]),
+        "step_cuts": s["step_cuts"],
+        "force": last["force"]["x"],
+        "max_shear_angle_deg": s["max_shear_angle_deg"],
+        "slip_fraction": last["slip_fraction"],
+        "friction_dissipation": s["friction_dissipation"],
+        "newton_iterations": s["newton_iterations"],
+        "wall_time_s": wall_time_s,
+    }
+    if "central_shear_angle_deg" in s:
+        row["central_shear_angle_deg"] = s["central_shear_angle_deg"]
+    return row
+
+
+def step_study(
+    cfg: Config,
+    *,
+    steps_levels: int,
+    comm: MPI.Comm = MPI.COMM_WORLD,
+    petsc_options: dict[str, Any] | None = None,
+    log: Callable[[str], None] = lambda message: None,
+) -> dict[str, Any]:
+    """Solve the forming case ``cfg`` on its mesh with s·2^k load steps, k = 0 … steps_levels − 1
+    (s = forming.steps), and return the convergence record in the load step.  A level that
+    fails raises ConvergenceError with ``partial``, the record of the levels before it."""
+    from .nonlinear import ConvergenceError
+
+    check_steps(cfg, steps_levels=steps_levels)
+    s0 = cfg["forming"]["steps"]
+    bias = cfg["forming"]["specimen"] == "bias-extension"
+    record: dict[str, Any] = {
+        "case": cfg.name,
+        "study": "steps",
+        "ranks": comm.size,
+        "ratio": RATIO,
+        "nx": cfg["plate"]["nx"],
+        "ny": cfg["plate"]["ny"],
+        "steps_levels": [],
+        "quantities": [q for q in STEP_QUANTITIES if bias or q != "central_shear_angle_deg"],
+        "parameters": cfg.data,
+    }
+    t0 = time.perf_counter()
+    for k in range(steps_levels):
+        steps = s0 * 2**k
+        t_level = time.perf_counter()
+        level_cfg = cfg.with_overrides({"forming.steps": steps})
+        try:
+            sim = simulation.run(level_cfg, comm=comm, petsc_options=petsc_options, quiet=True)
+        except ConvergenceError as err:
+            err.partial = record
+            err.args = (f"level {k + 1} ({steps} load steps): {err}",)
+            raise
+        wall = comm.allreduce(time.perf_counter() - t_level, op=MPI.MAX)
+        row = step_record(sim, wall_time_s=wall)
+        record["steps_levels"].append(row)
+        angle = (
+            f"central shear angle = {row['central_shear_angle_deg']:.5f} deg, "
+            if "central_shear_angle_deg" in row
+            else f"max shear angle = {row['max_shear_angle_deg']:.5f} deg, "
+        )
+        log(
+            f"level {k + 1}/{steps_levels}: {steps} load steps (dt = {row['dt']:.4g}, "
+            f"{row['step_cuts']} cuts), F = {row['force']:.6f} N, {angle}slip "
+            f"{100 * row['slip_fraction']:.3f} %, dissipation = "
+            f"{row['friction_dissipation']:.5f} N mm ({row['wall_time_s']:.1f} s)"
+        )
+    _orders(record, record["steps_levels"], levels="step sizes")
     record["wall_time_s"] = comm.allreduce(time.perf_counter() - t0, op=MPI.MAX)
     return record
 
@@ -310,6 +448,7 @@ def report(record: dict[str, Any]) -> list[str]:
     """The lines printed after the study: per quantity its order and extrapolated value, or why
     there is none."""
     lines = []
+    finest = "finest level" if "steps_levels" in record else "finest mesh"
     for q in record["quantities"]:
         e = record["extrapolated"][q]
         p = record["observed_order"][q]
@@ -321,7 +460,7 @@ def report(record: dict[str, Any]) -> list[str]:
             )
         else:
             lines.append(
-                f"  {q}: not asymptotic ({e['note']}); finest mesh {e['finest']:.6g}{unit}, "
+                f"  {q}: not asymptotic ({e['note']}); {finest} {e['finest']:.6g}{unit}, "
                 f"last change {e['last_change']:.2g}"
             )
     return lines
@@ -331,17 +470,19 @@ def report(record: dict[str, Any]) -> list[str]:
 
 
 def plot(record: dict[str, Any], path: Path) -> None:
-    """Each quantity against h, with the extrapolated value and its error estimate where the
-    meshes are asymptotic."""
+    """Each quantity against h (or, for the load-step study, against Δt), with the extrapolated
+    value and its error estimate where the levels are asymptotic."""
     from .figures import _finish, _pyplot
 
     plt = _pyplot()
     qs = record["quantities"]
-    fig, axes = plt.subplots(2, (len(qs) + 1) // 2, figsize=(15, 8), dpi=110)
-    h = np.array([row["h_mm"] for row in record["levels"]])
+    steps = "steps_levels" in record
+    rows = record["steps_levels"] if steps else record["levels"]
+    fig, axes = plt.subplots(2, (len(qs) + 1) // 2, figsize=(15, 8), dpi=110, squeeze=False)
+    x = np.array([row["dt"] if steps else row["h_mm"] for row in rows])
     for q, ax in zip(qs, axes.ravel(), strict=False):
-        values = np.array([row[q] for row in record["levels"]])
-        ax.semilogx(h, values, "o-", color="#1f77b4", label="uniform meshes")
+        values = np.array([row[q] for row in rows])
+        ax.semilogx(x, values, "o-", color="#1f77b4", label="load steps" if steps else "meshes")
         e = record["extrapolated"][q]
         if e["asymptotic"]:
             ax.axhline(e["value"], color="#d62728", linestyle="--", label="Richardson")
@@ -351,13 +492,15 @@ def plot(record: dict[str, Any], path: Path) -> None:
                 color="#d62728",
                 alpha=0.15,
             )
-            title = f"{q} (order {record['observed_order'][q]:.2f})"
+            p = record["observed_order"][q]
+            title = f"{q} (order {p:.2f})" if p is not None else f"{q} (unchanged)"
         else:
             title = f"{q}: not asymptotic"
-        for row, value in zip(record["levels"], values, strict=True):
-            ax.annotate(f"{row['nx']}×{row['ny']}", (row["h_mm"], value), fontsize=7)
+        for row, xv, value in zip(rows, x, values, strict=True):
+            label = f"{row['steps']}" if steps else f"{row['nx']}×{row['ny']}"
+            ax.annotate(label, (xv, value), fontsize=7)
         ax.set_title(title, fontsize=10)
-        ax.set_xlabel("h [mm]")
+        ax.set_xlabel("load increment Δt" if steps else "h [mm]")
         unit = UNITS[q]
         ax.set_ylabel(f"{q} [{unit}]" if unit else q)
         ax.invert_xaxis()
@@ -365,5 +508,12 @@ def plot(record: dict[str, Any], path: Path) -> None:
         ax.legend(fontsize=8)
     for ax in axes.ravel()[len(qs) :]:
         ax.set_visible(False)
-    fig.suptitle(f"Mesh convergence of {record['case']} (h halved per level)")
+    if steps:
+        title = (
+            f"Load-step convergence of {record['case']} on {record['nx']} × {record['ny']} "
+            "(Δt halved per level)"
+        )
+    else:
+        title = f"Mesh convergence of {record['case']} (h halved per level)"
+    fig.suptitle(title)
     _finish(fig, path)

@@ -209,3 +209,153 @@ def test_band_front_from_the_quadratic_growth() -> None:
     slip = 0.01 * np.maximum(12.5 - d, 0.0) ** 2 + 1e-7  # a front at 12.5 mm
     assert convergence.band_front(d, slip, eps=1e-5) == pytest.approx(12.5, abs=1e-3)
     assert convergence.band_front(d, slip, eps=2.0) == 0.0  # the edge does not slide
+
+
+# --- convergence in the load step ----------------------------------------------------------------
+
+
+def _return_map(eps: float):
+    """forming.slip_return as a function of the trial slip x (numpy, 2 components): the UFL
+    expression evaluated on one cell with x a Constant."""
+    from dolfinx import default_scalar_type
+    from dolfinx import mesh as dmesh
+
+    from solver import forming
+
+    square = dmesh.create_unit_square(MPI.COMM_SELF, 1, 1)
+    x = fem.Constant(square, np.zeros(2, dtype=default_scalar_type))
+    expr = fem.Expression(forming.slip_return(x, eps), np.zeros((1, 2)))
+    cells = np.zeros(1, dtype=np.int32)
+
+    def slip(trial: np.ndarray) -> np.ndarray:
+        x.value[:] = trial
+        return expr.eval(square, cells).reshape(2)
+
+    return slip
+
+
+def test_return_map_is_first_order_through_the_switch() -> None:
+    """One spring–slider (tangential spring of stiffness μp/ε, Coulomb slider) whose end moves
+    along a half circle of radius R = 10ε: it sticks until |ū| = ε, then slides with |x| = ε and
+    x turning towards the motion, ẋ = u̇ − (x·u̇) x/ε².  The return map is backward Euler on this
+    flow rule, so the irreversible slip at the end errs by O(Δt), through the stick→slip switch
+    inside a step and for steps that slide by 4ε to 0.5ε alike.  The reference is RK4 on the
+    flow rule from the exact switch time (2 asin(ε/2R)/ω)."""
+    eps, radius, omega = 0.01, 0.1, math.pi
+
+    def path(t: float) -> np.ndarray:
+        return radius * np.array([math.sin(omega * t), 1.0 - math.cos(omega * t)])
+
+    def rate(t: float) -> np.ndarray:
+        return radius * omega * np.array([math.cos(omega * t), math.sin(omega * t)])
+
+    def flow(t: float, x: np.ndarray) -> np.ndarray:
+        return rate(t) - max(float(x @ rate(t)), 0.0) * x / eps**2
+
+    t_on = 2.0 * math.asin(eps / (2.0 * radius)) / omega
+    x, t, m = path(t_on), t_on, 20000
+    h = (1.0 - t_on) / m
+    for _ in range(m):
+        k1 = flow(t, x)
+        k2 = flow(t + h / 2, x + h / 2 * k1)
+        k3 = flow(t + h / 2, x + h / 2 * k2)
+        k4 = flow(t + h, x + h * k3)
+        x, t = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4), t + h
+    exact = path(1.0) - x
+    slip_return = _return_map(eps)
+    errors = []
+    for n in (8, 16, 32, 64):
+        up = np.zeros(2)
+        for k in range(1, n + 1):
+            up = up + slip_return(path(k / n) - up)
+        errors.append(float(np.linalg.norm(up - exact)))
+    orders = [math.log2(a / b) for a, b in zip(errors, errors[1:], strict=False)]
+    assert orders == pytest.approx([1.0, 1.0, 1.0], abs=0.03), (errors, orders)
+
+
+def _bias_small(**overrides) -> config.Config:
+    """The shipped bias-extension case on 8 × 4 cells."""
+    base = {"plate.nx": 8, "plate.ny": 4, "forming.steps": 2, "solver.atol_factor": 1e-10}
+    return config.load("bias-extension").with_overrides({**base, **overrides})
+
+
+def test_step_study_of_a_stuck_plate_is_exact() -> None:
+    """μ = 100: the interlayer shear stays far below μp, every point sticks, the friction term is
+    the spring μp|ū|²/2ε with no irreversible slip, and the state at the last step is the
+    equilibrium at the final load whatever the path: the step error vanishes (order ∞), so the
+    levels agree to round-off and nothing dissipates.  (Without friction, μ = 0, each layer is a
+    single yarn family over a soft matrix, a near-mechanism whose equilibrium the path selects:
+    the force then moves by several % with the step count, so μ = 0 is not a reference.)"""
+    record = convergence.step_study(_bias_small(**{"contact.mu": 100.0}), steps_levels=3)
+    rows = record["steps_levels"]
+    assert [row["steps"] for row in rows] == [2, 4, 8]
+    for q in ("force", "central_shear_angle_deg", "max_shear_angle_deg"):
+        values = [row[q] for row in rows]
+        assert max(values) - min(values) <= 1e-9 * abs(values[-1]), (q, values)
+    assert all(row["friction_dissipation"] == 0.0 for row in rows)
+    assert all(row["slip_fraction"] == 0.0 for row in rows)
+    e = record["extrapolated"]["friction_dissipation"]
+    assert e["asymptotic"] is True and e["value"] == 0.0
+
+
+def test_step_study_same_on_all_ranks_as_serial() -> None:
+    cfg = _bias_small()
+    world = convergence.step_study(cfg, steps_levels=3, comm=MPI.COMM_WORLD)
+    serial = convergence.step_study(cfg, steps_levels=3, comm=MPI.COMM_SELF)
+    assert world["quantities"] == serial["quantities"]
+    for a, b in zip(world["steps_levels"], serial["steps_levels"], strict=True):
+        assert a["steps"] == b["steps"] and a["step_cuts"] == b["step_cuts"]
+        for q in world["quantities"]:
+            assert a[q] == pytest.approx(b[q], rel=1e-7, abs=1e-12), q
+    assert world["steps_levels"][-1]["friction_dissipation"] > 0.0  # friction is active
+
+
+@pytest.mark.serial_only
+def test_converge_steps_levels_command(tmp_path) -> None:
+    out = tmp_path / "steps"
+    args = ("converge", "bias-extension", "--nx", "8", "--ny", "4", "--steps", "2")
+    r = cli(*args, "--steps-levels", "3", "--out", str(out))
+    assert r.returncode == 0, r.stderr
+    assert len([line for line in r.stdout.splitlines() if line.startswith("level ")]) == 3
+    record = json.loads((out / convergence.CONVERGENCE_FILE).read_text())
+    assert (out / convergence.CONVERGENCE_PICTURE).stat().st_size > 10_000
+    assert "levels" not in record and record["study"] == "steps"
+    rows = record["steps_levels"]
+    assert [row["steps"] for row in rows] == [2, 4, 8]
+    assert [row["dt"] for row in rows] == [0.5, 0.25, 0.125]
+    keys = {"steps", "dt", "force", "central_shear_angle_deg", "max_shear_angle_deg"}
+    keys |= {"slip_fraction", "friction_dissipation", "wall_time_s"}
+    assert all(keys <= set(row) for row in rows)
+    assert (
+        set(record["observed_order"])
+        == set(record["quantities"])
+        == keys
+        - {
+            "steps",
+            "dt",
+            "wall_time_s",
+        }
+    )
+    for q in record["quantities"]:
+        e = record["extrapolated"][q]
+        assert {"value", "error_estimate", "asymptotic", "note"} <= set(e) or e["asymptotic"]
+        if not e["asymptotic"]:  # said on the screen too, with no precise-looking number
+            assert e["value"] is None and f"{q}: not asymptotic" in r.stdout
+
+
+@pytest.mark.serial_only
+@pytest.mark.parametrize(
+    "case, extra",
+    [
+        ("bias-extension", ("--steps-levels", "3", "--levels", "3")),  # two studies at once
+        ("bias-extension", ("--steps-levels", "2")),  # no order from two step sizes
+        ("bias-extension", ("--steps-levels", "7")),  # 30 * 64 steps: below forming.min_step
+        ("paper-slip", ("--steps-levels", "3")),  # a static case has no load step
+    ],
+)
+def test_converge_steps_levels_bad_input(tmp_path, case, extra) -> None:
+    out = tmp_path / "bad"
+    r = cli("converge", case, *extra, "--out", str(out))
+    assert r.returncode == 2, r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1 and "Traceback" not in r.stderr
+    assert not out.exists()
