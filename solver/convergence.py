@@ -363,27 +363,65 @@ def check_steps(cfg: Config, *, steps_levels: int) -> None:
         )
 
 
-def step_record(sim: simulation.Simulation, *, wall_time_s: float) -> dict[str, Any]:
-    """The stepped quantities of one forming run (one entry of ``steps_levels``): at the last
-    step the pull force (x, on the loaded boundary), the shear angles and the fraction of the
-    area that slides during that step; the friction dissipation summed over the steps."""
-    s = sim.summary
-    last = s["steps"][-1]
-    steps = sim.cfg["forming"]["steps"]
+class SwitchCounter:
+    """Counts the stick→slip switches of a forming run: after each accepted step, the points of
+    the friction integral that add irreversible slip (more than forming.SLIDING ε) for the first
+    time.  ``onset_steps`` is the number of steps in which at least one point switches; once it
+    stops growing as the step halves, every switch has a step of its own."""
+
+    def __init__(self, model) -> None:
+        from . import forming
+
+        self.model = model
+        self.comm = model.mesh.comm
+        im = model.Lq.dofmap.index_map
+        self.owned = im.size_local * model.Lq.dofmap.index_map_bs
+        self.previous = model.slip_plastic.x.array[: self.owned].copy()
+        self.threshold = forming.SLIDING * float(model.params.eps.value)
+        self.slid = np.zeros(self.owned // 2, dtype=bool)
+        self.points = self.comm.allreduce(self.owned // 2, op=MPI.SUM)
+        self.onset_steps = 0
+
+    def __call__(self, record: dict[str, Any]) -> None:
+        current = self.model.slip_plastic.x.array[: self.owned]
+        step = np.linalg.norm((current - self.previous).reshape(-1, 2), axis=1)
+        new = (step > self.threshold) & ~self.slid
+        self.slid |= new
+        self.previous = current.copy()
+        if self.comm.allreduce(int(np.count_nonzero(new)), op=MPI.SUM):
+            self.onset_steps += 1
+
+    @property
+    def sliding_points(self) -> int:
+        return self.comm.allreduce(int(np.count_nonzero(self.slid)), op=MPI.SUM)
+
+
+def step_record(
+    cfg: Config, result, switches: SwitchCounter, *, wall_time_s: float
+) -> dict[str, Any]:
+    """The stepped quantities of one forming run (one entry of ``steps_levels``), as the forming
+    summary has them: at the last step the pull force (x, on the loaded boundary), the shear
+    angles and the fraction of the area that slides during that step; the friction dissipation
+    summed over the steps; and the switch counts of :class:`SwitchCounter`."""
+    last = result.steps[-1]
+    steps = cfg["forming"]["steps"]
     row = {
         "steps": steps,
         "dt": 1.0 / steps,
-        "accepted_steps": len(s["steps"]),
-        "step_cuts": s["step_cuts"],
+        "accepted_steps": len(result.steps),
+        "step_cuts": result.cuts,
         "force": last["force"]["x"],
-        "max_shear_angle_deg": s["max_shear_angle_deg"],
+        "max_shear_angle_deg": last["max_shear_angle_deg"],
         "slip_fraction": last["slip_fraction"],
-        "friction_dissipation": s["friction_dissipation"],
-        "newton_iterations": s["newton_iterations"],
+        "friction_dissipation": sum(s["dissipation_step"] for s in result.steps),
+        "points": switches.points,
+        "sliding_points": switches.sliding_points,
+        "onset_steps": switches.onset_steps,
+        "newton_iterations": result.newton_iterations,
         "wall_time_s": wall_time_s,
     }
-    if "central_shear_angle_deg" in s:
-        row["central_shear_angle_deg"] = s["central_shear_angle_deg"]
+    if "central_shear_angle_deg" in last:
+        row["central_shear_angle_deg"] = last["central_shear_angle_deg"]
     return row
 
 
@@ -398,6 +436,8 @@ def step_study(
     """Solve the forming case ``cfg`` on its mesh with s·2^k load steps, k = 0 … steps_levels − 1
     (s = forming.steps), and return the convergence record in the load step.  A level that
     fails raises ConvergenceError with ``partial``, the record of the levels before it."""
+    from . import forming
+    from .model import refuse_rigid_motions
     from .nonlinear import ConvergenceError
 
     check_steps(cfg, steps_levels=steps_levels)
@@ -414,19 +454,26 @@ def step_study(
         "quantities": [q for q in STEP_QUANTITIES if bias or q != "central_shear_angle_deg"],
         "parameters": cfg.data,
     }
+    plate = None
     t0 = time.perf_counter()
     for k in range(steps_levels):
         steps = s0 * 2**k
         t_level = time.perf_counter()
         level_cfg = cfg.with_overrides({"forming.steps": steps})
         try:
-            sim = simulation.run(level_cfg, comm=comm, petsc_options=petsc_options, quiet=True)
+            model = forming.build_model(level_cfg, comm=comm, plate=plate)
+            refuse_rigid_motions(model)
+            switches = SwitchCounter(model)
+            result = forming.solve(
+                model, petsc_options=petsc_options, log=lambda message: None, on_step=switches
+            )
         except ConvergenceError as err:
             err.partial = record
             err.args = (f"level {k + 1} ({steps} load steps): {err}",)
             raise
+        plate = model.plate  # the same mesh on every level
         wall = comm.allreduce(time.perf_counter() - t_level, op=MPI.MAX)
-        row = step_record(sim, wall_time_s=wall)
+        row = step_record(level_cfg, result, switches, wall_time_s=wall)
         record["steps_levels"].append(row)
         angle = (
             f"central shear angle = {row['central_shear_angle_deg']:.5f} deg, "
@@ -437,7 +484,8 @@ def step_study(
             f"level {k + 1}/{steps_levels}: {steps} load steps (dt = {row['dt']:.4g}, "
             f"{row['step_cuts']} cuts), F = {row['force']:.6f} N, {angle}slip "
             f"{100 * row['slip_fraction']:.3f} %, dissipation = "
-            f"{row['friction_dissipation']:.5f} N mm ({row['wall_time_s']:.1f} s)"
+            f"{row['friction_dissipation']:.5f} N mm, {row['sliding_points']} points switch to "
+            f"slip in {row['onset_steps']} steps ({row['wall_time_s']:.1f} s)"
         )
     _orders(record, record["steps_levels"], levels="step sizes")
     record["wall_time_s"] = comm.allreduce(time.perf_counter() - t0, op=MPI.MAX)

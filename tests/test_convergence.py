@@ -307,7 +307,12 @@ def test_step_study_same_on_all_ranks_as_serial() -> None:
         assert a["steps"] == b["steps"] and a["step_cuts"] == b["step_cuts"]
         for q in world["quantities"]:
             assert a[q] == pytest.approx(b[q], rel=1e-7, abs=1e-12), q
-    assert world["steps_levels"][-1]["friction_dissipation"] > 0.0  # friction is active
+        for q in ("points", "sliding_points", "onset_steps"):
+            assert a[q] == b[q], q
+    last = world["steps_levels"][-1]
+    assert last["friction_dissipation"] > 0.0  # friction is active
+    assert 0 < last["sliding_points"] < last["points"] == 8 * 4 * 4  # 2 × 2 Gauss points
+    assert 1 <= last["onset_steps"] <= last["steps"]
 
 
 @pytest.mark.serial_only
