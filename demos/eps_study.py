@@ -111,3 +111,7 @@ say(f"results in {Path(args.out)}/ (eps_study.png, eps_study.json)")
 # (0.91 N·mm at $10^{-3}$, $9.3 \cdot 10^{-5}$ at $10^{-7}$), and vanishes with it.  The
 # printed $\varepsilon = 10^{-5}$ mm gives the dissipation and the reaction to about four
 # digits.
+#
+# The limit in $\varepsilon$ above is for the 34 × 19 mesh. The mesh error is much larger than
+# the $\varepsilon$ error. The 152.0 N·mm at $30°$ falls to 108.8 N·mm on 272 × 152, and the
+# slip zone shrinks to about 10 % of the plate (see the convergence page).

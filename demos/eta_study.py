@@ -127,3 +127,9 @@ say(f"results in {Path(args.out)}/ (eta_study.png, eta_study.json)")
 # at 5.6 MPa, $\theta = 30°$) and then rises by three orders of magnitude.  The printed $\eta = 1870$ MPa lies more than two
 # orders of magnitude above every $\eta^*$, which is why the `paper` case sticks and why the
 # `paper-slip` case reads $\eta$ as 1.87 MPa.
+#
+# These are the answers of the 34 × 19 mesh, not of the plate. Refined (adapted) meshes show
+# a sliding band at the free edges about $24\,\mathrm{mm\,MPa}/\eta$ wide at $30°$ and
+# $45°$ that persists at $\eta = 10$ MPa: a fixed mesh stops seeing it once it is thinner than
+# one element, and that is where this mesh puts $\eta^*$. See the convergence page,
+# "Findings restated".
