@@ -34,10 +34,11 @@ from dolfinx import default_scalar_type, fem, la
 from dolfinx import mesh as dmesh
 from mpi4py import MPI
 
-from . import convergence, meshing, outputs, simulation
+from . import convergence, meshing, postprocess, simulation
 from .config import Config, InputError
 from .meshing import Plate
 from .model import TwoLayerModel
+from .transfer import carry_state
 
 DEFAULT_TOL = 0.05  # relative estimate at which the refinement stops
 DEFAULT_MAX_DOFS = 200_000
@@ -57,6 +58,8 @@ def prepare(
         raise InputError("--adapt refines the generated plate; it cannot start from a mesh file")
     if cfg["forming"]["steps"] > 0:
         raise InputError("--adapt solves the static problem; forming.steps must be 0")
+    if cfg["solver"]["grid_sequence"]:
+        raise InputError("--adapt starts each mesh from the previous one; drop --grid-sequence")
     contact = cfg["contact"]
     if contact["friction"] != "regularised" or contact["pressure"] != "outer":
         raise InputError(
@@ -124,7 +127,7 @@ def indicators(model: TwoLayerModel) -> tuple[fem.Function, fem.Function]:
         diff = s - recovered_stress(model, s)
         elastic += ufl.inner(diff, diff) * w * model.dx
     sigma_t = model.coulomb_traction()
-    diff_t = sigma_t - outputs.recovered_traction(model)
+    diff_t = sigma_t - postprocess.recovered_traction(model)
     friction = 2.0 * h**2 * ufl.dot(diff_t, diff_t) * w * model.dx
     parts = []
     n_local = model.Q.dofmap.index_map.size_local
@@ -169,26 +172,6 @@ def refine(plate: Plate, cells: np.ndarray) -> Plate:
     return Plate(mesh=fine, facet_tags=tags, tags=plate.tags)
 
 
-def carry_state(old: TwoLayerModel):
-    """The initial guess on a new mesh: u interpolated between the non-matching meshes, and
-    p = p(u) of that u (the pressure update of §5.2), returned as ``initial(model)``."""
-    layers = [old.layer_displacement(a, f"u{a}") for a in (1, 2)]
-
-    def initial(model: TwoLayerModel) -> None:
-        mesh = model.mesh
-        cells = np.arange(mesh.topology.index_map(mesh.topology.dim).size_local, dtype=np.int32)
-        data = fem.create_interpolation_data(model.W, old.W, cells, padding=1e-10)
-        for a, source in enumerate(layers):
-            target = fem.Function(model.W)
-            target.interpolate_nonmatching(source, cells, data)
-            target.x.scatter_forward()
-            model.u.sub(a).interpolate(target)
-        model.u.x.scatter_forward()
-        model.update_pressure(model.p)
-
-    return initial
-
-
 # --- the adaptive loop ----------------------------------------------------------------------
 
 
@@ -206,16 +189,13 @@ def run(
 ) -> simulation.Simulation:
     """Solve ``cfg`` (triangles, see :func:`prepare`) adaptively; the last level's Simulation,
     whose summary carries ``adaptivity`` = {levels, converged, ...}.  ``out`` (an
-    outputs.OutputDir) receives the picture of the adapted mesh."""
+    results.OutputDir) receives the picture of the adapted mesh."""
     tol = DEFAULT_TOL if tol is None else tol
     max_dofs = DEFAULT_MAX_DOFS if max_dofs is None else max_dofs
     cfg = prepare(cfg, tol=tol, max_dofs=max_dofs, quiet=True)
     t0 = time.perf_counter()
 
-    def log(message: str) -> None:
-        if comm.rank == 0 and not quiet:
-            print(message, flush=True)
-
+    log = simulation.logger(comm, quiet=quiet)
     plate = meshing.from_config(cfg["plate"], comm=comm)
     levels: list[dict[str, Any]] = []
     initial = None

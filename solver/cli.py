@@ -70,6 +70,16 @@ def _positive_int(text: str) -> int:
     return value
 
 
+def _nonnegative_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"{text!r} must be >= 0")
+    return value
+
+
 def _float(text: str) -> float:
     try:
         return float(text)
@@ -144,6 +154,13 @@ def parser() -> argparse.ArgumentParser:
         help="the solver of the reduced problem (solver.inner; default auto: primal-dual Newton "
         "where it applies); substitution is the paper's eq. (25)",
     )
+    run.add_argument(
+        "--grid-sequence",
+        type=_nonnegative_int,
+        metavar="N",
+        help="nested iteration: solve on N coarser meshes first, each starting the next "
+        "(solver.grid_sequence; static runs)",
+    )
 
     figures = sub.add_parser(
         "figures",
@@ -164,7 +181,7 @@ def parser() -> argparse.ArgumentParser:
         help=f"run a literate demo of demos/ ({', '.join(demos())})",
         allow_abbrev=False,
     )
-    demo.add_argument("name", help="the demo, e.g. paper_plate")
+    demo.add_argument("name", help=f"the demo: {', '.join(demos())}")
     demo.add_argument("--np", type=_positive_int, default=1, help="MPI ranks (runs mpirun)")
     demo.add_argument("--out", help="output folder (default results/demos/NAME)")
 
@@ -176,6 +193,13 @@ def parser() -> argparse.ArgumentParser:
     bench.add_argument("--quick", action="store_true", help="the small meshes only (< 2 min)")
     bench.add_argument("--out", help="output folder (default benchmarks/)")
     bench.add_argument("--budget", type=_float, help="seconds after which no run starts")
+    bench.add_argument("--meshes", help="only these meshes, e.g. 34x19,136x76")
+    bench.add_argument("--runs", help="only these runs, e.g. floor,slip,slip-gs")
+    bench.add_argument("--ranks", help="the rank counts, e.g. 1 (default 1,2)")
+    bench.add_argument("--parallel-meshes", help="run on more than 1 rank only these meshes")
+    bench.add_argument(
+        "--linear", choices=["direct", "iterative", "both"], help="the linear solvers to run"
+    )
 
     docs = sub.add_parser(
         "docs",
@@ -389,13 +413,13 @@ def _oversubscribe(n: int) -> list[str]:
 
 def _remove_partials(case: str, out: str | None) -> None:
     try:
-        from . import config, outputs, plan
+        from . import config, plan, results
 
         folder = out
         if not folder:
             cfg = config.load(case)
             folder = plan.default_out("run", cfg.name, cfg["output"]["dir"])
-        outputs.remove_stale_partials(Path(folder))
+        results.remove_stale_partials(Path(folder))
     except Exception:  # best effort: the next run in the folder removes them too
         pass
 
@@ -487,6 +511,7 @@ CASE_FLAGS = (
     ("pressure", "contact.pressure"),
     ("steps", "forming.steps"),
     ("inner", "solver.inner"),
+    ("grid_sequence", "solver.grid_sequence"),
 )
 
 
@@ -526,7 +551,7 @@ def cmd_run(args: argparse.Namespace, extra: list[str]) -> int:
     from mpi4py import MPI
     from petsc4py import PETSc
 
-    from . import config, meshing, outputs, plan, simulation
+    from . import config, meshing, plan, postprocess, results, simulation
     from .nonlinear import ConvergenceError
 
     comm = MPI.COMM_WORLD
@@ -543,7 +568,7 @@ def cmd_run(args: argparse.Namespace, extra: list[str]) -> int:
         out_dir = Path(args.out or plan.default_out("run", cfg.name, cfg["output"]["dir"]))
         if not cfg["plate"]["mesh_file"]:  # refuse a mesh too big for memory before any output
             meshing.check_size(cfg["plate"]["nx"], cfg["plate"]["ny"])
-        out = outputs.OutputDir(out_dir, comm)
+        out = results.OutputDir(out_dir, comm)
     except config.InputError as err:
         return _fail(str(err), EXIT_INPUT) if comm.rank == 0 else EXIT_INPUT
     series = out.series() if args.series or cfg["output"]["series"] else None
@@ -583,18 +608,20 @@ def cmd_run(args: argparse.Namespace, extra: list[str]) -> int:
             kept = ""
             model = getattr(err, "model", None)
             if args.keep_failed and model is not None:
-                failed = outputs.failed_name(outputs.FIELDS_FILE)
+                failed = results.failed_name(results.FIELDS_FILE)
                 own = getattr(model, "output_fields", None)  # a model in space has its own
-                out.write_fields(own() if own else outputs.fields(model), model.mesh, name=failed)
+                out.write_fields(
+                    own() if own else postprocess.fields(model), model.mesh, name=failed
+                )
                 kept = f"; its last iterate, not a solution, is in {out_dir / failed}"
             record = simulation.failure_summary(cfg, err, comm=comm)
-            out.write_json(outputs.FAILED_SUMMARY_FILE, record)
-            out.commit(failed=True, keep_failed=args.keep_failed, replaces=outputs.FAILED_FILES)
+            out.write_json(results.FAILED_SUMMARY_FILE, record)
+            out.commit(failed=True, keep_failed=args.keep_failed, replaces=results.FAILED_FILES)
         except BaseException:
             out.abandon()
             raise
         if comm.rank == 0:
-            where = f"{out_dir / outputs.FAILED_SUMMARY_FILE} says why{kept}"
+            where = f"{out_dir / results.FAILED_SUMMARY_FILE} says why{kept}"
             _fail(f"{err}; no solution written, earlier results kept ({where})", EXIT_DIVERGED)
         return EXIT_DIVERGED
     except config.InputError as err:
@@ -621,10 +648,10 @@ def cmd_run(args: argparse.Namespace, extra: list[str]) -> int:
         if fields:
             out.write_fields(fields(), sim.model.mesh)
         else:
-            out.write_solution(outputs.fields(sim.model), sim.model.mesh)
+            out.write_solution(postprocess.fields(sim.model), sim.model.mesh)
         sim.summary["output_s"] = time.perf_counter() - t_output  # the fields; summary.json aside
-        out.write_json(outputs.SUMMARY_FILE, sim.summary)
-        out.commit(replaces=outputs.RESULT_FILES)
+        out.write_json(results.SUMMARY_FILE, sim.summary)
+        out.commit(replaces=results.RESULT_FILES)
     except BaseException:
         out.abandon()
         raise
@@ -634,7 +661,7 @@ def cmd_run(args: argparse.Namespace, extra: list[str]) -> int:
             f"formed in {len(d['punch_stroke_mm'])} steps; punch force "
             f"{d['punch_force_N'][-1]:.5g} N at {d['punch_stroke_mm'][-1]:g} mm; slip area = "
             f"{100 * d['slip_area_fraction']:.2f} %\n"
-            f"results in {out_dir}/ ({outputs.SUMMARY_FILE}, {outputs.FIELDS_FILE})",
+            f"results in {out_dir}/ ({results.SUMMARY_FILE}, {results.FIELDS_FILE})",
             flush=True,
         )
     elif comm.rank == 0 and not args.quiet:
@@ -645,7 +672,7 @@ def cmd_run(args: argparse.Namespace, extra: list[str]) -> int:
             f"slip area = {100 * s['slip_area_fraction']:.2f} % "
             f"(at the {'vertices' if s['slip_area_points'] == 'vertices' else 'Gauss points'} "
             "of the friction integral)\n"
-            f"results in {out_dir}/ ({outputs.SUMMARY_FILE}, {outputs.FIELDS_FILE})",
+            f"results in {out_dir}/ ({results.SUMMARY_FILE}, {results.FIELDS_FILE})",
             flush=True,
         )
     return EXIT_OK
@@ -655,7 +682,7 @@ def cmd_converge(args: argparse.Namespace, extra: list[str]) -> int:
     """The case on meshes halving h (solver/convergence.py); files as in run, atomically."""
     from mpi4py import MPI
 
-    from . import config, convergence, figures, outputs, plan
+    from . import config, convergence, figures, plan, results, simulation
     from .nonlinear import ConvergenceError
 
     comm = MPI.COMM_WORLD
@@ -672,14 +699,11 @@ def cmd_converge(args: argparse.Namespace, extra: list[str]) -> int:
         else:
             convergence.check_steps(cfg, steps_levels=args.steps_levels)
         out_dir = Path(args.out or plan.default_out("converge", cfg.name, cfg["output"]["dir"]))
-        out = outputs.OutputDir(out_dir, comm)
+        out = results.OutputDir(out_dir, comm)
     except config.InputError as err:
         return _fail(str(err), EXIT_INPUT) if comm.rank == 0 else EXIT_INPUT
 
-    def log(message: str) -> None:
-        if comm.rank == 0 and not args.quiet:
-            print(message, flush=True)
-
+    log = simulation.logger(comm, quiet=args.quiet)
     plate = f"{cfg['plate']['nx']} x {cfg['plate']['ny']}"
     if args.steps_levels is None:
         log(
@@ -805,10 +829,6 @@ def shipped(folder: str) -> Path:
     return ROOT / folder if checkout() else Path(__file__).resolve().parent / folder
 
 
-# demos that import the tests' exact solutions, which only a checkout has
-CHECKOUT_DEMOS = ("verification",)
-
-
 def demos() -> list[str]:
     """The demo names: demos/NAME.py."""
     return sorted(p.stem for p in shipped("demos").glob("*.py") if not p.stem.startswith("_"))
@@ -818,8 +838,6 @@ def cmd_demo(args: argparse.Namespace) -> int:
     """python3 demos/NAME.py [--out DIR], under mpirun -n N when --np N > 1."""
     if args.name not in demos():
         return _fail(f"unknown demo {args.name!r}; demos: {', '.join(demos())}", EXIT_INPUT)
-    if args.name in CHECKOUT_DEMOS and checkout() is None:
-        return _fail(f"demo {args.name} needs a git checkout (it uses tests/)", EXIT_INPUT)
     cmd = [sys.executable, str(shipped("demos") / f"{args.name}.py")]
     if args.out:
         cmd += ["--out", args.out]
@@ -846,6 +864,9 @@ def cmd_bench(args: argparse.Namespace) -> int:
         cmd += ["--out", str(Path("results/bench").resolve())]
     if args.budget is not None:
         cmd += ["--budget", str(args.budget)]
+    for flag in ("meshes", "runs", "ranks", "parallel_meshes", "linear"):
+        if getattr(args, flag) is not None:
+            cmd += [f"--{flag.replace('_', '-')}", getattr(args, flag)]
     return subprocess.call(cmd, cwd=checkout() or Path.cwd())
 
 

@@ -34,7 +34,7 @@ import numpy as np
 from dolfinx import geometry
 from mpi4py import MPI
 
-from . import meshing, outputs, simulation
+from . import meshing, postprocess, simulation
 from .config import Config, InputError
 
 CONVERGENCE_FILE = "convergence.json"
@@ -91,7 +91,7 @@ def slip_along_midline(model, *, samples: int = BAND_SAMPLES) -> tuple[np.ndarra
     points = np.zeros((samples, 3))
     points[:, 0] = 0.5 * (lo[0] + hi[0])
     points[:, 1] = y
-    slip = outputs.interpolate(model.W, model.slip, "slip")
+    slip = postprocess.interpolate(model.W, model.slip, "slip")
     tdim = mesh.topology.dim
     tree = geometry.bb_tree(mesh, tdim)
     colliding = geometry.compute_colliding_cells(
@@ -365,24 +365,25 @@ def check_steps(cfg: Config, *, steps_levels: int) -> None:
 
 class SwitchCounter:
     """Counts the stick→slip switches of a forming run: after each accepted step, the points of
-    the friction integral that add irreversible slip (more than forming.SLIDING ε) for the first
+    the friction integral that add irreversible slip (more than friction.SLIDING ε) for the first
     time.  ``onset_steps`` is the number of steps in which at least one point switches; once it
     stops growing as the step halves, every switch has a step of its own."""
 
     def __init__(self, model) -> None:
-        from . import forming
+        from . import friction
 
         self.model = model
         self.comm = model.mesh.comm
         im = model.Lq.dofmap.index_map
         self.owned = im.size_local * model.Lq.dofmap.index_map_bs
         self.previous = model.slip_plastic.x.array[: self.owned].copy()
-        self.threshold = forming.SLIDING * float(model.params.eps.value)
+        self.threshold = friction.SLIDING * float(model.params.eps.value)
         self.slid = np.zeros(self.owned // 2, dtype=bool)
         self.points = self.comm.allreduce(self.owned // 2, op=MPI.SUM)
         self.onset_steps = 0
 
-    def __call__(self, record: dict[str, Any]) -> None:
+    def __call__(self, record: dict[str, Any], state: dict[str, Any] | None = None) -> None:
+        """After an accepted step (the driver's ``on_accept``)."""
         current = self.model.slip_plastic.x.array[: self.owned]
         step = np.linalg.norm((current - self.previous).reshape(-1, 2), axis=1)
         new = (step > self.threshold) & ~self.slid
@@ -417,7 +418,7 @@ def step_record(
         "points": switches.points,
         "sliding_points": switches.sliding_points,
         "onset_steps": switches.onset_steps,
-        "newton_iterations": result.newton_iterations,
+        "newton_iterations": sum(result.newton_iterations),
         "wall_time_s": wall_time_s,
     }
     if "central_shear_angle_deg" in last:
@@ -464,8 +465,11 @@ def step_study(
             model = forming.build_model(level_cfg, comm=comm, plate=plate)
             refuse_rigid_motions(model)
             switches = SwitchCounter(model)
-            result = forming.solve(
-                model, petsc_options=petsc_options, log=lambda message: None, on_step=switches
+            result = simulation.solve_steps(
+                forming.Steps(model),
+                petsc_options=petsc_options,
+                log=lambda message: None,
+                on_accept=switches,
             )
         except ConvergenceError as err:
             err.partial = record

@@ -4,10 +4,11 @@ from __future__ import annotations
 
 import itertools
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
+import basix.ufl
 import numpy as np
 import ufl
 from dolfinx import fem
@@ -15,6 +16,7 @@ from dolfinx.fem import petsc as fem_petsc
 from mpi4py import MPI
 from petsc4py import PETSc
 
+from .friction import QUADRATURE, dual_friction_tangent, lagged_friction_operator, safe_norm
 from .model import TwoLayerModel
 
 # Newton with the bt line search on the residual-norm merit, and a direct solve by MUMPS.
@@ -160,10 +162,7 @@ class NewtonSolver:
         if self.atol is None:
             # Absolute tolerance scaled by the load: |F(u₀)| with u₀ the lifted boundary values.
             # A relative one would chase round-off after a warm start, where |F(u₀)| is tiny.
-            scale = self.residual_norm()
-            self.atol = max(self.atol_factor * scale, 1e-300)
-            rtol, _, stol, max_it = self.snes.getTolerances()
-            self.snes.setTolerances(atol=self.atol, rtol=rtol, stol=stol, max_it=max_it)
+            self.set_atol(max(self.atol_factor * self.residual_norm(), 1e-300))
         self.u.x.petsc_vec.copy(self.x)
         self.snes.solve(None, self.x)
         self.linear_iterations += self.snes.getLinearSolveIterations()
@@ -174,6 +173,13 @@ class NewtonSolver:
         if stalled and fnorm <= self.roundoff_floor():
             reason = CONVERGED_ROUNDOFF  # no descent left: the residual is round-off
         return self.snes.getIterationNumber(), reason, fnorm
+
+    def set_atol(self, atol: float) -> None:
+        """Newton's absolute tolerance on |F|, for this and the later solves (the other SNES
+        tolerances stay as they are)."""
+        self.atol = atol
+        rtol, _, stol, max_it = self.snes.getTolerances()
+        self.snes.setTolerances(atol=self.atol, rtol=rtol, stol=stol, max_it=max_it)
 
     def set_near_nullspace(self, space: PETSc.NullSpace) -> None:
         """The near-nullspace of the preconditioning matrix, for algebraic multigrid."""
@@ -189,9 +195,90 @@ class NewtonSolver:
         self.x.destroy()
 
 
+# --- the forms of one solver each -------------------------------------------------------------
+
+
+def _elastic_hessian(model: TwoLayerModel, v, du) -> ufl.Form:
+    return ufl.derivative(ufl.derivative(model.elastic, model.u, v), model.u, du)
+
+
+def substitution_jacobian(model: TwoLayerModel) -> fem.Form:
+    """The matrix of one successive-substitution step (eq. 25) at the current u: the elastic
+    operator plus μ p times the lagged friction operator."""
+    v, du = ufl.TestFunction(model.V), ufl.TrialFunction(model.V)
+    dv1, dv2 = model.split(v)[:2]
+    dd1, dd2 = model.split(du)[:2]
+    elastic = _elastic_hessian(model, v, du)
+    prm = model.params
+    lagged = lagged_friction_operator(dd1 - dd2, dv1 - dv2, model.slip, prm.eps)
+    friction = prm.mu * model.p_friction * lagged * model.dx_friction
+    return fem.form(elastic + friction)
+
+
+@dataclass
+class PrimalDual:
+    """The friction force λ of primal–dual Newton, its update and the Jacobian that uses it."""
+
+    u: fem.Function
+    u_prev: fem.Function  # the iterate of the previous update
+    lam: fem.Function  # λ, projected onto |λ| ≤ μp
+    trial_lam: fem.Function  # λ before the projection
+    first: fem.Expression
+    linearised: fem.Expression
+    projected: fem.Expression
+    jacobian: fem.Form
+
+    def update(self, *, first: bool) -> None:
+        """λ ← P(λ linearised at the previous iterate, evaluated at the current one)."""
+        self.trial_lam.interpolate(self.first if first else self.linearised)
+        self.lam.interpolate(self.projected)
+        self.u_prev.x.array[:] = self.u.x.array
+
+
+def primal_dual(model: TwoLayerModel) -> PrimalDual:
+    """The forms of primal–dual Newton (see :func:`friction.dual_friction_tangent`): the
+    friction force λ lives at the quadrature points of the friction term."""
+    prm = model.params
+    qe = basix.ufl.quadrature_element(
+        model.mesh.topology.cell_name(), value_shape=(2,), degree=QUADRATURE["quadrature_degree"]
+    )
+    L = fem.functionspace(model.mesh, qe)
+    lam, trial_lam = fem.Function(L, name="lambda"), fem.Function(L)
+    u_prev = fem.Function(model.V)
+    mu_p, eps = prm.mu * model.p_friction, prm.eps
+    slip, prev = model.slip, model.split(u_prev)[0] - model.split(u_prev)[1]
+    slides = lambda x: ufl.gt(ufl.dot(x, x), eps**2)  # noqa: E731
+    # λ linearised at the previous iterate; at the first iterate λ = μ p ∂ρ_ε(ū) (Newton)
+    stick = mu_p * slip / eps
+    first = ufl.conditional(slides(slip), mu_p * slip / safe_norm(slip, eps), stick)
+    tangent = dual_friction_tangent(slip - prev, prev, lam, mu_p=mu_p, eps=eps)
+    linearised = ufl.conditional(slides(prev), mu_p * prev / safe_norm(prev, eps) + tangent, stick)
+    size = ufl.sqrt(ufl.dot(trial_lam, trial_lam))
+    shrunk = mu_p * trial_lam / ufl.max_value(size, 1e-300)
+    projected = ufl.conditional(ufl.gt(size, mu_p), shrunk, trial_lam)  # onto |λ| ≤ μp
+    points = L.element.interpolation_points()
+    v, du = ufl.TestFunction(model.V), ufl.TrialFunction(model.V)
+    dv, dd = model.split(v), model.split(du)
+    v_bar, d_bar = dv[0] - dv[1], dd[0] - dd[1]
+    sliding = ufl.conditional(slides(slip), 1.0, 0.0)
+    friction = sliding * ufl.dot(
+        dual_friction_tangent(d_bar, slip, lam, mu_p=mu_p, eps=eps), v_bar
+    ) + (1.0 - sliding) * (mu_p / eps) * ufl.dot(d_bar, v_bar)
+    return PrimalDual(
+        u=model.u,
+        u_prev=u_prev,
+        lam=lam,
+        trial_lam=trial_lam,
+        first=fem.Expression(first, points),
+        linearised=fem.Expression(linearised, points),
+        projected=fem.Expression(projected, points),
+        jacobian=fem.form(_elastic_hessian(model, v, du) + friction * model.dx),
+    )
+
+
 class SubstitutionSolver(NewtonSolver):
     """The paper's successive substitution (eq. 25): each step solves the linear system with
-    the friction operator frozen at the previous iterate (``model.substitution_jacobian``).
+    the friction operator frozen at the previous iterate (:func:`substitution_jacobian`).
 
     It is SNES with full steps and that operator in place of the Jacobian: at u^{k-1} the lagged
     residual equals F(u^{k-1}), so u^k = u^{k-1} − A(u^{k-1})⁻¹F(u^{k-1}) is eq. (25).  The sparsity
@@ -210,7 +297,7 @@ class SubstitutionSolver(NewtonSolver):
     def __init__(self, model: TwoLayerModel, *, options=None, atol_factor: float = 1e-9) -> None:
         super().__init__(
             model.residual,
-            model.substitution_jacobian(),
+            substitution_jacobian(model),
             model.u,
             model.bcs,
             options={**self.PETSC, **(options or {})},
@@ -223,10 +310,11 @@ class PrimalDualNewtonSolver(NewtonSolver):
 
     The friction force λ (at the quadrature points) is an iterate of its own: before each
     Jacobian it is linearised from the previous iterate and projected onto |λ| ≤ μp, and the
-    Jacobian uses it in :func:`model.dual_friction_tangent`.  Primal Newton (λ = μp ū/|ū|) needs
-    45 steps on paper-slip 34×19 and fails at 136×76: its tangent has no stiffness along the slip
-    direction, and the bt line search then takes tiny steps; this method needs 10 + 2 and 13 + 3.
-    The residual, its tolerance and so the answer are those of Newton.
+    Jacobian (:func:`primal_dual`) uses it in :func:`friction.dual_friction_tangent`.  Primal
+    Newton (λ = μp ū/|ū|) has no stiffness along the slip direction where a point has just
+    started to slide, so its bt line search takes tiny steps there; the primal–dual tangent keeps
+    that stiffness (the step counts of both are in benchmarks/README.md).  The residual, its
+    tolerance and so the answer are those of Newton.
     """
 
     # The Jacobian is symmetric positive definite: MUMPS Cholesky (half LU's work), and CG
@@ -251,7 +339,7 @@ class PrimalDualNewtonSolver(NewtonSolver):
         refactor_its: int = 8,
         reuse_drop: float = 0.1,
     ) -> None:
-        self.pd = model.primal_dual()
+        self.pd = primal_dual(model)
         self._first = self._new_solve = True
         self._last_fnorm = 0.0
         self.refactor_its, self.reuse_drop = refactor_its, reuse_drop
@@ -315,9 +403,11 @@ def progress_monitor(
     every: float = 2.0,
 ) -> None:
     """Print Newton's progress inside a long solve: iteration, |F|, the norm of the step, the
-    Krylov iterations and the slip area (|ū| ≥ ε, as in summary.json), at most once per
-    ``every`` seconds (rank 0 decides, so that every rank takes part in the norms)."""
+    Krylov iterations and the slip area (the model's ``sliding()``, as in summary.json, if it
+    has one), at most once per ``every`` seconds (rank 0 decides, so that every rank takes part
+    in the norms)."""
     comm = model.mesh.comm
+    sliding = getattr(model, "sliding", None)
     state: dict[str, Any] = {"last": time.perf_counter(), "start": time.perf_counter()}
 
     def monitor(snes: PETSc.SNES, its: int, fnorm: float) -> None:
@@ -328,21 +418,21 @@ def progress_monitor(
         if not comm.bcast(now - state["last"] >= every, root=0):
             return
         state["last"] = now
-        if "slip" not in state:  # compiled on first use: short solves never pay for it
-            eps = model.params.eps
-            slides = ufl.conditional(ufl.ge(ufl.dot(model.slip, model.slip), eps**2), 1.0, 0.0)
-            state["slip"] = fem.form(slides * model.dx)
+        if "slip" not in state and sliding is not None:  # compiled on first use
+            dxf = model.dx_friction
+            state["slip"] = fem.form(sliding() * dxf)
             state["area"] = comm.allreduce(
-                fem.assemble_scalar(fem.form(fem.Constant(model.mesh, 1.0) * model.dx)),
-                op=MPI.SUM,
+                fem.assemble_scalar(fem.form(fem.Constant(model.mesh, 1.0) * dxf)), op=MPI.SUM
             )
-        newton._copy_in(snes.getSolution())
-        slip = comm.allreduce(fem.assemble_scalar(state["slip"]), op=MPI.SUM) / state["area"]
+        slip = ""
+        if sliding is not None:
+            newton._copy_in(snes.getSolution())
+            area = comm.allreduce(fem.assemble_scalar(state["slip"]), op=MPI.SUM) / state["area"]
+            slip = f", slip area {100 * area:.2f} %"
         step = snes.getSolutionUpdate().norm()
         log(
             f"  newton {its:3d}: |F| = {fnorm:.3e} (atol {newton.atol:.1e}), |du| = {step:.2e}, "
-            f"krylov {snes.getKSP().getIterationNumber()}, slip area {100 * slip:.2f} %, "
-            f"{now - state['start']:.0f} s"
+            f"krylov {snes.getKSP().getIterationNumber()}{slip}, {now - state['start']:.0f} s"
         )
 
     newton.snes.setMonitor(monitor)
@@ -355,33 +445,47 @@ def _petsc_value(value: Any) -> str:
 
 
 @dataclass
-class OuterResult:
-    """What the outer loop did: one entry of ``history`` per outer step."""
+class RunResult:
+    """What a solve did, static or stepped: one entry of ``history`` per outer step of the
+    pressure loop, in order (for a stepped run, of every load step tried, a cut one's too);
+    ``steps``: the accepted load steps of a stepped run (:func:`solver.simulation.solve_steps`);
+    ``cuts``: how often a load step was halved."""
 
-    converged: bool
+    converged: bool = False
     history: list[dict[str, Any]] = field(default_factory=list)
+    steps: list[dict[str, Any]] = field(default_factory=list)
+    cuts: int = 0
 
     @property
     def newton_iterations(self) -> list[int]:
+        """The Newton iterations of each outer step."""
         return [h["newton_iterations"] for h in self.history]
 
 
 def outer_loop(
     model: TwoLayerModel,
     newton: NewtonSolver,
+    solver: Mapping[str, Any] | None = None,
     *,
-    tol: float,
-    max_outer: int,
+    tol: float | None = None,
+    max_outer: int | None = None,
     log: Callable[[str], None] = print,
     on_step: Callable[[int], None] | None = None,
-) -> OuterResult:
+) -> RunResult:
     """The fixed point on the pressure of §5.2: p^{k+1} = p(u^k), until the relative change in
-    L² is below ``tol``.  Each solve is warm-started from the previous u."""
+    L² is below ``outer_tol``, in at most ``max_outer`` steps: the keys of ``solver`` (the
+    ``[solver]`` table of the case), unless ``tol`` or ``max_outer`` is given.  Each solve is
+    warm-started from the previous u; ``on_step(k)`` is called after outer step k."""
+    if tol is None or max_outer is None:
+        if solver is None:
+            raise TypeError("outer_loop needs the [solver] table, or tol and max_outer")
+        tol = solver["outer_tol"] if tol is None else tol
+        max_outer = solver["max_outer"] if max_outer is None else max_outer
     comm = model.mesh.comm
     p_new = fem.Function(model.p.function_space)
     change_form = fem.form((p_new - model.p) ** 2 * ufl.dx(domain=model.mesh))
     size_form = fem.form(p_new**2 * ufl.dx(domain=model.mesh))
-    result = OuterResult(converged=False)
+    result = RunResult(converged=False)
     model.lift_boundary_values()
     for k in range(1, max_outer + 1):
         t0 = time.perf_counter()
@@ -425,7 +529,7 @@ def outer_loop(
 
 def coupled_solve(
     model: TwoLayerModel, newton: NewtonSolver, *, log: Callable[[str], None] = print
-) -> OuterResult:
+) -> RunResult:
     """p = p(u) inside the residual (contact.pressure = "coupled"): one Newton solve with the
     full, non-symmetric Jacobian, from the lifted boundary values and p = η; no outer loop.
 
@@ -447,7 +551,7 @@ def coupled_solve(
         "residual": fnorm,
         "time_s": time.perf_counter() - t0,
     }
-    result = OuterResult(converged=reason > 0, history=[step])
+    result = RunResult(converged=reason > 0, history=[step])
     if reason <= 0:
         raise ConvergenceError(
             f"coupled Newton did not converge: {failure(newton, its, reason, fnorm)}",

@@ -15,7 +15,7 @@ from conftest import cli
 from dolfinx import fem
 from mpi4py import MPI
 
-from solver import config, convergence, nonlinear, outputs, reference, simulation
+from solver import config, convergence, nonlinear, postprocess, reference, simulation
 from solver.reference import pull_out_case, shear_lag
 
 L, U = reference.PULL_OUT_LENGTH, reference.PULL_OUT_DISPLACEMENT
@@ -92,9 +92,9 @@ def _pull_out(nx: int) -> dict[str, float]:
         "max_slip": tau * ell**2 * compliance / 2.0,
         "slip_length": ell,
     }
-    s = outputs.summarise(model)
+    s = postprocess.summarise(model)
     comm = MPI.COMM_WORLD
-    slip = outputs.interpolate(model.W, model.slip, "slip")
+    slip = postprocess.interpolate(model.W, model.slip, "slip")
     n = model.W.dofmap.index_map.size_local
     x = model.W.tabulate_dof_coordinates()[:n]
     size = np.linalg.norm(slip.x.array.reshape(-1, 2)[:n], axis=1)
@@ -215,16 +215,16 @@ def test_band_front_from_the_quadratic_growth() -> None:
 
 
 def _return_map(eps: float):
-    """forming.slip_return as a function of the trial slip x (numpy, 2 components): the UFL
+    """friction.slip_return as a function of the trial slip x (numpy, 2 components): the UFL
     expression evaluated on one cell with x a Constant."""
     from dolfinx import default_scalar_type
     from dolfinx import mesh as dmesh
 
-    from solver import forming
+    from solver import friction
 
     square = dmesh.create_unit_square(MPI.COMM_SELF, 1, 1)
     x = fem.Constant(square, np.zeros(2, dtype=default_scalar_type))
-    expr = fem.Expression(forming.slip_return(x, eps), np.zeros((1, 2)))
+    expr = fem.Expression(friction.slip_return(x, eps), np.zeros((1, 2)))
     cells = np.zeros(1, dtype=np.int32)
 
     def slip(trial: np.ndarray) -> np.ndarray:
