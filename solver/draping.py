@@ -379,11 +379,9 @@ class Probes:
         prm = m.params
         one = fem.Constant(m.mesh, default_scalar_type(1.0))
         self.area = self._sum(fem.form(one * m.dx))
-        dp = forming.slip_return(m.slip_trial, prm.eps)
-        sliding = ufl.conditional(
-            ufl.gt(ufl.dot(dp, dp), (forming.SLIDING * prm.eps) ** 2), 1.0, 0.0
-        )
-        self.sliding = fem.form(sliding * m.dx)
+        dp = forming.slip_return(m.slip_trial, prm.eps)  # the irreversible slip of the step
+        # sliding during the step: the friction law's test (it adds irreversible slip)
+        self.sliding = fem.form(m.friction_law.step_sliding(m) * m.dx)
         self.dissipation = fem.form(prm.mu * m.p * ufl.sqrt(ufl.dot(dp, dp)) * m.dx)
         self.elastic = fem.form(m.elastic)
         self.stabilisation = fem.form(m.stabilisation)
