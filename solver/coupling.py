@@ -50,8 +50,8 @@ class CoupledPressure(OuterLoop):
         return parts[-1]
 
     def residual(self, model: TwoLayerModel, residual, tests) -> ufl.Form:
-        """+ ∫ (p − p(u)) q, the mass of p by the friction's rule (lumped at the vertices), so
-        that Π is the projection of ``model.update_pressure``."""
+        """``residual`` plus ∫ (p − p(u)) q, the mass of p by the friction's rule (lumped at the
+        vertices), so that Π is the projection of ``model.update_pressure``."""
         q = tests[-1]
         p_of_u = model.kinematics.pressure(model.u1, model.u2, eta=model.params.eta, R=model.R)
         mass = model.dx_friction if model.nodal else model.dx
