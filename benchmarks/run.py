@@ -1,4 +1,4 @@
-"""The performance benchmark of issue 5: ``./warpweft bench [--quick] [--out DIR]``.
+"""The performance benchmark: ``./warpweft bench [--quick] [--out DIR]``.
 
 For each mesh, serially and on 2 ranks, it runs in a fresh process (so that the peak memory of
 each rank is that run's):
@@ -255,7 +255,7 @@ def grid_levels(nx: int, ny: int) -> int:
 
 
 def targets(results: list[dict[str, Any]]) -> dict[str, Any]:
-    """The targets of issue 5, from the records of this run."""
+    """The targets of the benchmark, from the records of this run."""
     ok = [r for r in results if "error" not in r and r.get("converged")]
     by = {(r["run"], r["nx"], r["ny"], r["ranks"]): r for r in ok}
     out: dict[str, Any] = {}
