@@ -34,7 +34,7 @@ from dolfinx import default_scalar_type, fem, la
 from dolfinx import mesh as dmesh
 from mpi4py import MPI
 
-from . import convergence, meshing, postprocess, simulation
+from . import convergence, figures, meshing, postprocess, simulation
 from .config import Config, InputError
 from .meshing import Plate
 from .model import TwoLayerModel
@@ -44,7 +44,7 @@ DEFAULT_TOL = 0.05  # relative estimate at which the refinement stops
 DEFAULT_MAX_DOFS = 200_000
 DORFLER = 0.5  # the marked cells carry this fraction of the estimated error squared
 MAX_LEVELS = 25
-ADAPTED_MESH_PICTURE = "adapted_mesh.png"
+ADAPTED_MESH_PICTURE = figures.ADAPTED_MESH_FIGURE
 
 
 def prepare(

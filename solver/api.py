@@ -42,11 +42,13 @@ class Result:
     def save(self, folder: str | Path) -> Path:
         """Write summary.json and the fields into ``folder``, atomically as ``warpweft run``
         does: the files appear together, and replace an earlier run's.  Collective."""
+        from . import figures
+
         out = results.OutputDir(folder, self.mesh.comm)
         try:
             out.write_solution(list(self.fields.values()), self.mesh)
             out.write_json(results.SUMMARY_FILE, self.summary)
-            out.commit(replaces=results.RESULT_FILES)
+            out.commit(replaces=(*results.RESULT_FILES, *figures.RUN_FIGURES))
         except BaseException:
             out.abandon()
             raise

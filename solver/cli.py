@@ -550,7 +550,7 @@ def cmd_run(args: argparse.Namespace, extra: list[str]) -> int:
     from mpi4py import MPI
     from petsc4py import PETSc
 
-    from . import config, meshing, plan, postprocess, results, simulation
+    from . import config, figures, meshing, plan, postprocess, results, simulation
     from .nonlinear import ConvergenceError
 
     comm = MPI.COMM_WORLD
@@ -650,7 +650,7 @@ def cmd_run(args: argparse.Namespace, extra: list[str]) -> int:
             out.write_solution(postprocess.fields(sim.model), sim.model.mesh)
         sim.summary["output_s"] = time.perf_counter() - t_output  # the fields; summary.json aside
         out.write_json(results.SUMMARY_FILE, sim.summary)
-        out.commit(replaces=results.RESULT_FILES)
+        out.commit(replaces=(*results.RESULT_FILES, *figures.RUN_FIGURES))
     except BaseException:
         out.abandon()
         raise

@@ -917,6 +917,17 @@ FORMED_FIGURES = {  # ASCII titles: VTK's default font has no Greek letters
     "slip": ("formed_slip.png", "slip |u1 - u2| [mm]"),
     "pressure": ("formed_pressure.png", "contact pressure p [MPa]"),
 }
+ADAPTED_MESH_FIGURE = "adapted_mesh.png"  # an adaptive run's last mesh (solver/adaptivity.py)
+# The pictures that `warpweft run` may write: a later run into the same folder replaces them all,
+# so that no picture of an earlier run is left beside the new results.
+RUN_FIGURES = (
+    FORCE_FIGURE,
+    CENTRAL_FIGURE,
+    MAPS_FIGURE,
+    PUNCH_FORCE_FIGURE,
+    *(name for name, _ in FORMED_FIGURES.values()),
+    ADAPTED_MESH_FIGURE,
+)
 
 
 def draping_figures(

@@ -201,7 +201,12 @@ def _h5(name: str) -> str:
 # Every file a converged run may leave in its folder; its commit removes those it did not write.
 RESULT_FILES = tuple(
     [SUMMARY_FILE, FAILED_SUMMARY_FILE, CHECKPOINT_FILE, RESTART_DIR, *VTX_FILES.values()]
-    + [f for x in (FIELDS_FILE, SERIES_FILE) for n in (x, failed_name(x)) for f in (n, _h5(n))]
+    + [
+        f
+        for x in (FIELDS_FILE, SERIES_FILE, *STEP_SERIES_FILES.values())
+        for n in (x, failed_name(x))
+        for f in (n, _h5(n))
+    ]
 )
 # What a failed run replaces: only the record of an earlier failure, never a result.
 FAILED_FILES = tuple(

@@ -328,3 +328,20 @@ def test_check_size_is_sane() -> None:
         mesh.check_size(n + 1, n + 1)
     with pytest.raises(config.InputError, match="astronomical"):
         mesh.check_size(10**40, 10**40)
+
+
+def test_a_later_run_leaves_no_file_of_an_earlier_one(tmp_path: Path) -> None:
+    """A forming run's series and pictures, then a static run into the same folder: only the
+    static run's files remain (an old picture beside new results would be read as theirs)."""
+    from solver import figures, results
+
+    out = tmp_path / "res"
+    done = cli("run", "bias-extension", "--nx", "8", "--ny", "4", "--steps", "2", "--out", str(out))
+    assert done.returncode == 0, done.stderr
+    stepped = {p.name for p in out.iterdir()}
+    assert results.STEP_SERIES_FILES["forming"] in stepped and figures.FORCE_FIGURE in stepped
+    done = cli("run", "paper", "--nx", "8", "--ny", "4", "--quiet", "--out", str(out))
+    assert done.returncode == 0, done.stderr
+    left = {p.name for p in out.iterdir()}
+    assert not any(name.endswith(".png") for name in left), left
+    assert results.STEP_SERIES_FILES["forming"] not in left and results.SUMMARY_FILE in left
