@@ -60,24 +60,23 @@ class _Parser(argparse.ArgumentParser):
         raise SystemExit(EXIT_INPUT)
 
 
-def _positive_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"{text!r} must be >= 1")
-    return value
+def _int_at_least(minimum: int):
+    """An argparse type: an integer >= minimum."""
+
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+        if value < minimum:
+            raise argparse.ArgumentTypeError(f"{text!r} must be >= {minimum}")
+        return value
+
+    return parse
 
 
-def _nonnegative_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"{text!r} must be >= 0")
-    return value
+_positive_int = _int_at_least(1)
+_nonnegative_int = _int_at_least(0)
 
 
 def _float(text: str) -> float:
@@ -241,7 +240,10 @@ EXAMPLES = {
     "demo": ["warpweft demo paper_plate", "warpweft demo eta_study --np 2"],
     "bench": ["warpweft bench --quick"],
     "docs": ["warpweft docs", "warpweft docs --out /tmp/warpweft-site"],
-    "converge": ["warpweft converge paper-slip --theta 30 --levels 4"],
+    "converge": [
+        "warpweft converge paper-slip --theta 30 --levels 4",
+        "warpweft converge bias-extension --nx 12 --ny 6 --steps 8 --steps-levels 4",
+    ],
     "test": ["warpweft test", "warpweft test -k kappa -x"],
     "shell": ["warpweft shell", "warpweft shell python3 -c 'import dolfinx'"],
 }
@@ -290,8 +292,12 @@ def _add_converge(sub: Any, run: argparse.ArgumentParser) -> None:
     for action in run._actions:  # the case options of run, shared rather than repeated
         if action.dest not in _NOT_FOR_CONVERGE and action.dest not in ADAPT_DESTS:
             converge._add_action(action)
+    converge.add_argument("--levels", type=_positive_int, help="number of meshes (default 4, >= 3)")
     converge.add_argument(
-        "--levels", type=_positive_int, default=4, help="number of meshes (default 4, >= 3)"
+        "--steps-levels",
+        type=_positive_int,
+        help="instead of meshes: N load-step sizes, forming.steps*2^k for k = 0..N-1, on the "
+        "case's mesh (a forming case; >= 3)",
     )
     converge.add_argument("--out", help="output folder (default results/CASE/convergence)")
     converge.add_argument("--np", type=_positive_int, default=1, help="MPI ranks (runs mpirun)")
@@ -544,7 +550,7 @@ def cmd_run(args: argparse.Namespace, extra: list[str]) -> int:
     from mpi4py import MPI
     from petsc4py import PETSc
 
-    from . import config, meshing, plan, postprocess, results, simulation
+    from . import config, figures, meshing, plan, postprocess, results, simulation
     from .nonlinear import ConvergenceError
 
     comm = MPI.COMM_WORLD
@@ -644,7 +650,7 @@ def cmd_run(args: argparse.Namespace, extra: list[str]) -> int:
             out.write_solution(postprocess.fields(sim.model), sim.model.mesh)
         sim.summary["output_s"] = time.perf_counter() - t_output  # the fields; summary.json aside
         out.write_json(results.SUMMARY_FILE, sim.summary)
-        out.commit(replaces=results.RESULT_FILES)
+        out.commit(replaces=(*results.RESULT_FILES, *figures.RUN_FIGURES))
     except BaseException:
         out.abandon()
         raise
@@ -682,19 +688,41 @@ def cmd_converge(args: argparse.Namespace, extra: list[str]) -> int:
     opts = petsc_options(extra)
     try:
         cfg = config.load(args.case).with_overrides(case_overrides(args))
-        convergence.check(cfg, levels=args.levels)
+        if args.steps_levels is not None and args.levels is not None:
+            raise config.InputError(
+                "--levels (meshes) and --steps-levels (load steps) are separate studies: give one"
+            )
+        if args.steps_levels is None:
+            args.levels = 4 if args.levels is None else args.levels
+            convergence.check(cfg, levels=args.levels)
+        else:
+            convergence.check_steps(cfg, steps_levels=args.steps_levels)
         out_dir = Path(args.out or plan.default_out("converge", cfg.name, cfg["output"]["dir"]))
         out = results.OutputDir(out_dir, comm)
     except config.InputError as err:
         return _fail(str(err), EXIT_INPUT) if comm.rank == 0 else EXIT_INPUT
 
     log = simulation.logger(comm, quiet=args.quiet)
-    log(
-        f"warpweft converge: case {cfg.name}, {args.levels} meshes from "
-        f"{cfg['plate']['nx']} x {cfg['plate']['ny']}, {comm.size} rank(s)"
-    )
+    plate = f"{cfg['plate']['nx']} x {cfg['plate']['ny']}"
+    if args.steps_levels is None:
+        log(
+            f"warpweft converge: case {cfg.name}, {args.levels} meshes from {plate}, "
+            f"{comm.size} rank(s)"
+        )
+    else:
+        log(
+            f"warpweft converge: case {cfg.name}, {args.steps_levels} load-step sizes from "
+            f"{cfg['forming']['steps']} steps on {plate}, {comm.size} rank(s)"
+        )
     try:
-        record = convergence.study(cfg, levels=args.levels, comm=comm, petsc_options=opts, log=log)
+        if args.steps_levels is None:
+            record = convergence.study(
+                cfg, levels=args.levels, comm=comm, petsc_options=opts, log=log
+            )
+        else:
+            record = convergence.step_study(
+                cfg, steps_levels=args.steps_levels, comm=comm, petsc_options=opts, log=log
+            )
         figures.on_rank0(comm, convergence.plot, record, out.tmp / convergence.CONVERGENCE_PICTURE)
         out.write_json(convergence.CONVERGENCE_FILE, record)
         out.commit()
@@ -774,19 +802,19 @@ def _counts_text(counts: dict[str, int]) -> str:
 def cmd_figures(args: argparse.Namespace) -> int:
     from mpi4py import MPI
 
-    from . import config, figures
+    from . import config, studies
     from .nonlinear import ConvergenceError
 
     comm = MPI.COMM_WORLD
     overrides = {f"plate.{k}": getattr(args, k) for k in ("nx", "ny") if getattr(args, k)}
     try:
-        record = figures.gallery(args.out, comm=comm, overrides=overrides, quiet=args.quiet)
+        record = studies.gallery(args.out, comm=comm, overrides=overrides, quiet=args.quiet)
     except config.InputError as err:
         return _fail(str(err), EXIT_INPUT) if comm.rank == 0 else EXIT_INPUT
     except ConvergenceError as err:
         return _fail(f"{err}; no figures written", EXIT_DIVERGED) if comm.rank == 0 else 3
     if comm.rank == 0 and not args.quiet:
-        print(f"{len(record['pictures'])} pictures in {args.out}/ ({figures.FIGURES_FILE})")
+        print(f"{len(record['pictures'])} pictures in {args.out}/ ({studies.FIGURES_FILE})")
     return EXIT_OK
 
 

@@ -767,90 +767,6 @@ def on_rank0(comm: MPI.Comm, draw, *args, **kwargs) -> None:
         raise RuntimeError(f"plotting failed on rank 0: {error}")
 
 
-# --- the gallery: every picture of the issue in one go ----------------------------------------
-
-THETAS = (0.0, 30.0, 45.0)
-ETAS_QUICK = (0.2, 0.5, 1.0, 1.87, 3.0, 5.0, 10.0, 100.0, 1870.0)
-EPSS = (1e-3, 1e-4, 1e-5, 1e-6, 1e-7)
-CASES = {"paper": "paper", "slip": "paper-slip"}  # picture tag -> shipped case
-FIGURES_FILE = "figures.json"
-
-
-def gallery(
-    out: str | Path,
-    *,
-    comm: MPI.Comm = MPI.COMM_WORLD,
-    overrides: dict[str, Any] | None = None,
-    thetas: Sequence[float] = THETAS,
-    etas: Sequence[float] = ETAS_QUICK,
-    epss: Sequence[float] = EPSS,
-    quiet: bool = False,
-) -> dict[str, Any]:
-    """Solve paper and paper-slip for each θ and draw all the pictures into ``out``, with the
-    η and ε studies; writes figures.json (colour ranges and figures of merit per picture).
-
-    One model serves every solve: θ and η are fem.Constant, so nothing is re-meshed or
-    recompiled.  paper and paper-slip differ in η (and their default θ) only (checked)."""
-    from . import config, results, simulation, studies
-
-    cfgs = {tag: config.load(name).with_overrides(overrides or {}) for tag, name in CASES.items()}
-    _check_same_but_eta(cfgs["paper"].data, cfgs["slip"].data)
-    log = simulation.logger(comm, quiet=quiet)
-    folder = results.OutputDir(out, comm)
-    record: dict[str, Any] = {"pictures": {}, "cases": {}}
-    try:
-        with studies.Sweep(cfgs["paper"], comm=comm, quiet=quiet) as sweep:
-            plate = cfgs["paper"]["plate"]
-            log(f"warpweft figures: {plate['nx']} x {plate['ny']} mesh, {comm.size} rank(s)")
-            for theta in thetas:
-                for tag, cfg in cfgs.items():
-                    row = sweep.solve(theta=theta, eta=cfg["contact"]["eta"])
-                    name = f"theta{theta:g}_{tag}"
-                    ranges = render(
-                        sweep.model, folder.tmp, tag=name, case=cfg.name, mesh=not record["cases"]
-                    )
-                    record["cases"][name] = row
-                    record["pictures"].update(
-                        {k: {"case": name, "range": list(v)} for k, v in ranges.items()}
-                    )
-            log("eta study")
-            eta_rows = studies.eta_study(sweep, thetas, etas)
-            onsets = {}
-            for theta in thetas:
-                bracket = studies.onset_bracket(eta_rows, theta)
-                if bracket is not None:
-                    onsets[theta] = studies.sliding_onset(
-                        sweep, theta, sticks=bracket[0], slides=bracket[1], steps=4
-                    )
-            on_rank0(comm, eta_study_plot, eta_rows, folder.tmp / "eta_study.png", onsets=onsets)
-            log("eps study")
-            eps_rows = studies.eps_study(sweep, thetas, epss, eta=cfgs["slip"]["contact"]["eta"])
-            on_rank0(comm, eps_study_plot, eps_rows, folder.tmp / "eps_study.png")
-        record["eta_study"] = {"rows": eta_rows, "sliding_onset": onsets}
-        record["eps_study"] = {"rows": eps_rows}
-        record["pictures"]["mesh.png"] = {}
-        record["pictures"]["eta_study.png"] = {}
-        record["pictures"]["eps_study.png"] = {}
-        folder.write_json(FIGURES_FILE, record)
-        folder.commit()
-    except BaseException:
-        folder.discard()
-        raise
-    return record
-
-
-def _check_same_but_eta(a: dict[str, Any], b: dict[str, Any]) -> None:
-    import copy
-
-    a, b = copy.deepcopy(a), copy.deepcopy(b)
-    for d in (a, b):
-        d["contact"].pop("eta")
-        d["material"].pop("theta")  # set for each picture
-        d.pop("case")
-    if a != b:
-        raise ValueError("the cases paper and paper-slip differ in more than eta and theta")
-
-
 # --- adaptive refinement: the adapted mesh with its stick/slip boundary ------------------------
 
 
@@ -1001,6 +917,17 @@ FORMED_FIGURES = {  # ASCII titles: VTK's default font has no Greek letters
     "slip": ("formed_slip.png", "slip |u1 - u2| [mm]"),
     "pressure": ("formed_pressure.png", "contact pressure p [MPa]"),
 }
+ADAPTED_MESH_FIGURE = "adapted_mesh.png"  # an adaptive run's last mesh (solver/adaptivity.py)
+# The pictures that `warpweft run` may write: a later run into the same folder replaces them all,
+# so that no picture of an earlier run is left beside the new results.
+RUN_FIGURES = (
+    FORCE_FIGURE,
+    CENTRAL_FIGURE,
+    MAPS_FIGURE,
+    PUNCH_FORCE_FIGURE,
+    *(name for name, _ in FORMED_FIGURES.values()),
+    ADAPTED_MESH_FIGURE,
+)
 
 
 def draping_figures(
