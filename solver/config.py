@@ -386,17 +386,8 @@ def validate(raw: dict[str, Any], *, source: str = "<string>") -> dict[str, Any]
             "round-off of the displacements and eps^2 underflows"
         )
     _check_stick_stiffness(data)
-    contact = data["contact"]
-    if contact["friction"] == "exact" and contact["friction_quadrature"] == "gauss":
-        raise InputError(
-            "contact.friction_quadrature = 'gauss': exact friction holds at the nodes "
-            "('vertex' or 'auto')"
-        )
-    if contact["friction"] == "exact" and contact["pressure"] == "coupled":
-        raise InputError(
-            "contact.pressure = 'coupled' needs contact.friction = 'regularised' "
-            "(exact friction freezes p at each outer step)"
-        )
+    # which friction law, quadrature and pressure coupling compose is the model's to say
+    # (solver.model.refusal), when a run builds it
     if plate["mesh_file"] and not Path(plate["mesh_file"]).is_file():
         raise InputError(f"plate.mesh_file = {toml_value(plate['mesh_file'])}: file not found")
     drape = data["draping"]

@@ -58,12 +58,6 @@ def resolve(choice: str, dofs: int) -> str:
     return choice
 
 
-def eligible(cfg) -> bool:
-    """Whether the model of ``cfg`` can take the blocked layout (an energy, frozen p)."""
-    contact = cfg["contact"]
-    return contact["friction"] == "regularised" and contact["pressure"] == "outer"
-
-
 def rigid_motions(V: fem.FunctionSpace) -> PETSc.NullSpace:
     """The 6 rigid motions of the blocked layout, orthonormalised: per layer α the translations
     along x and y and the rotation (−y, x), on the components (2α, 2α+1) only."""

@@ -87,10 +87,16 @@ def test_exact_stick_is_exact(epsilon_study) -> None:
 
 
 def test_exact_rejects_gauss_quadrature() -> None:
+    cfg = config.load("paper-slip").with_overrides(
+        {
+            "contact.friction": "exact",
+            "contact.friction_quadrature": "gauss",
+            "plate.nx": 4,
+            "plate.ny": 2,
+        }
+    )
     with pytest.raises(config.InputError, match="friction_quadrature"):
-        config.load("paper-slip").with_overrides(
-            {"contact.friction": "exact", "contact.friction_quadrature": "gauss"}
-        )
+        simulation.run(cfg, quiet=True)
 
 
 @pytest.mark.serial_only
@@ -170,7 +176,8 @@ def test_cli_bad_friction_is_input_error(tmp_path) -> None:
 
 
 def test_exact_with_coupled_pressure_is_refused() -> None:
+    cfg = config.load("paper").with_overrides(
+        {"contact.friction": "exact", "contact.pressure": "coupled", "plate.nx": 4, "plate.ny": 2}
+    )
     with pytest.raises(config.InputError, match="contact.pressure"):
-        config.load("paper").with_overrides(
-            {"contact.friction": "exact", "contact.pressure": "coupled"}
-        )
+        simulation.run(cfg, quiet=True)
