@@ -102,10 +102,9 @@ def test_installed_commands_that_need_a_checkout_say_so(installed, tmp_path):
     assert done.stderr.strip().splitlines() == [
         "warpweft: error: `warpweft test` needs a git checkout (the tests are not installed)"
     ]
-    done = installed_warpweft(installed, "demo", "verification", cwd=tmp_path)
-    assert done.returncode == 2 and "needs a git checkout" in done.stderr
     done = installed_warpweft(installed, "demo", "nonexistent", cwd=tmp_path)
-    assert done.returncode == 2 and "paper_plate" in done.stderr  # the installed demos
+    # the installed demos, all of them: none needs the checkout's tests any more
+    assert done.returncode == 2 and "paper_plate" in done.stderr and "verification" in done.stderr
 
 
 def test_installed_demo_runs_outside_the_checkout(installed, tmp_path):
