@@ -311,13 +311,15 @@ class Runs(Folder):
         self.assertFalse((out / "summary.json").exists())
 
     def test_sigterm_and_sigint_end_the_container(self) -> None:
-        for sig, code in ((signal.SIGTERM, 143), (signal.SIGINT, 130)):
+        # SIGTERM in the solve; SIGINT as soon as the container exists, before python runs
+        # (a shell or python as the container's PID 1 would drop it: the container has --init)
+        for sig, code, delay in ((signal.SIGTERM, 143, 2.0), (signal.SIGINT, 130, 0.0)):
             out = self.tmp / sig.name
             proc = start("run", "paper-slip", *SLOW, "--out", str(out))
             self.addCleanup(proc.kill)
             pid = proc.pid
             wait_for(lambda pid=pid: bool(containers_of(pid)), 120, "the container")
-            time.sleep(2)
+            time.sleep(delay)
             proc.send_signal(sig)
             self.assertEqual(proc.wait(120), code, proc.stderr.read())
             self.assertEqual(containers_of(proc.pid), [])
