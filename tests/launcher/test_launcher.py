@@ -325,6 +325,17 @@ class Runs(Folder):
             self.assertEqual(containers_of(proc.pid), [])
             self.assertFalse(out.exists(), "the folder the launcher made is removed again")
 
+    def test_a_signal_before_the_container_starts_ends_the_launcher(self) -> None:
+        out = self.tmp / "early"
+        proc = start("run", "paper-slip", *SLOW, "--out", str(out))
+        self.addCleanup(proc.kill)
+        time.sleep(0.3)  # the launcher is still planning: no container yet
+        proc.send_signal(signal.SIGINT)
+        self.assertEqual(proc.wait(120), 130)
+        time.sleep(1)
+        self.assertEqual(containers_of(proc.pid), [])
+        self.assertFalse(out.exists(), "nothing is written")
+
     def test_kill_9_ends_the_container(self) -> None:
         out = self.tmp / "d"
         proc = start("run", "paper-slip", *SLOW, "--out", str(out))
