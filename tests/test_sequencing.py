@@ -5,10 +5,12 @@ refusals in one line, and 2 ranks equal to 1."""
 from __future__ import annotations
 
 import json
+import math
 
-import numpy as np
 import pytest
+import ufl
 from conftest import cli
+from dolfinx import fem
 from mpi4py import MPI
 
 from solver import config, sequencing, simulation
@@ -42,9 +44,16 @@ def test_nested_iteration_gives_the_cold_start_answer(slip_runs) -> None:
     assert b["friction_dissipation"] == pytest.approx(a["friction_dissipation"], rel=tol)
     assert b["max_slip"] == pytest.approx(a["max_slip"], rel=tol)
     assert b["slip_area_fraction"] == pytest.approx(a["slip_area_fraction"], abs=1e-3)
-    np.testing.assert_allclose(
-        nested.model.u.x.array, cold.model.u.x.array, atol=tol * np.abs(cold.model.u.x.array).max()
-    )
+    # the fields, by their L² norms (the two runs' meshes are built apart: on several ranks their
+    # dofs may be numbered differently)
+    for field in ("u1", "u2", "slip"):
+        assert _norm(nested.model, field) == pytest.approx(_norm(cold.model, field), rel=tol)
+
+
+def _norm(model, field: str) -> float:
+    f = getattr(model, field)
+    local = fem.assemble_scalar(fem.form(ufl.dot(f, f) * model.dx))
+    return math.sqrt(model.mesh.comm.allreduce(local, op=MPI.SUM))
 
 
 def test_nested_iteration_needs_fewer_fine_newton_steps(slip_runs) -> None:
