@@ -50,6 +50,12 @@ def launch(*args: str, cwd: str | Path | None = None, env: dict | None = None, t
     )
 
 
+def _default_signals() -> None:
+    """A user's launcher gets Ctrl-C: undo a SIGINT ignored by whatever started the tests (a
+    job started with & in a script ignores it, and so would every launcher it starts)."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def start(*args: str, cwd: str | Path | None = None) -> subprocess.Popen:
     return subprocess.Popen(
         [LAUNCHER, *args],
@@ -58,6 +64,7 @@ def start(*args: str, cwd: str | Path | None = None) -> subprocess.Popen:
         stderr=subprocess.PIPE,
         text=True,
         stdin=subprocess.DEVNULL,
+        preexec_fn=_default_signals,
     )
 
 
