@@ -41,16 +41,8 @@ comm = MPI.COMM_WORLD
 cfg = config.load("hemisphere").with_overrides(
     {"plate.nx": 11, "plate.ny": 11, "forming.steps": 4, "draping.stroke": 8.0}
 )
-p = cfg["plate"]
-plate = meshing.build(
-    length=p["length"],
-    width=p["width"],
-    nx=p["nx"],
-    ny=p["ny"],
-    cell=p["cell"],
-    comm=comm,
-    shared_facet=True,  # the hinge stabilisation integrates over interior facets
-)
+# the hinge stabilisation integrates over interior facets, also those between ranks
+plate = meshing.from_config(cfg["plate"], comm=comm, shared_facet=True)
 cell = plate.mesh.topology.cell_name()
 vec3 = basix.ufl.element("Lagrange", cell, 1, shape=(3,))  # u^α ∈ R³ on a 2D mesh
 V = fem.functionspace(plate.mesh, basix.ufl.mixed_element([vec3, vec3]))

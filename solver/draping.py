@@ -530,16 +530,7 @@ def snapshot(model: DrapingModel, probes: Probes) -> dict[str, np.ndarray] | Non
 def blank(cfg: Config, *, comm: MPI.Comm = MPI.COMM_WORLD) -> Plate:
     """The blank of ``cfg``: the plate, with the shared facets of the hinge stabilisation (it
     integrates over interior facets, also those between ranks)."""
-    p = cfg["plate"]
-    return meshing.build(
-        length=p["length"],
-        width=p["width"],
-        nx=p["nx"],
-        ny=p["ny"],
-        cell=p["cell"],
-        comm=comm,
-        shared_facet=True,
-    )
+    return meshing.from_config(cfg["plate"], comm=comm, shared_facet=True)
 
 
 def build_model(cfg: Config, *, comm: MPI.Comm = MPI.COMM_WORLD, plate: Plate | None = None):

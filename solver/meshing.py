@@ -118,8 +118,10 @@ def build(
     return Plate(mesh=mesh, facet_tags=facet_tags, tags=tags)
 
 
-def from_config(plate: dict, *, comm: MPI.Comm = MPI.COMM_WORLD) -> Plate:
-    """The plate of a configuration's ``[plate]`` table."""
+def from_config(
+    plate: dict, *, comm: MPI.Comm = MPI.COMM_WORLD, shared_facet: bool = False
+) -> Plate:
+    """The plate of a configuration's ``[plate]`` table (``shared_facet``: see :func:`build`)."""
     return build(
         length=plate["length"],
         width=plate["width"],
@@ -128,6 +130,7 @@ def from_config(plate: dict, *, comm: MPI.Comm = MPI.COMM_WORLD) -> Plate:
         cell=plate["cell"],
         mesh_file=plate["mesh_file"],
         comm=comm,
+        shared_facet=shared_facet,
     )
 
 
