@@ -36,7 +36,14 @@ sys.path.insert(0, str(ROOT))
 
 from solver import adaptivity, config, convergence, simulation  # noqa: E402
 
+# the issue's three quantities; the slip area is also scored by the 10 ε count, which converges
 QUANTITIES = ("friction_dissipation", "reaction_right_x", "slip_area_fraction")
+SCORED = (*QUANTITIES, "clear_slip_area_fraction")
+# the readings of the target for several quantities at once
+JOINT = {
+    "jointly": QUANTITIES,
+    "jointly_clear_slip": ("friction_dissipation", "reaction_right_x", "clear_slip_area_fraction"),
+}
 TOLERANCE = 0.01
 
 
@@ -56,9 +63,9 @@ def first_within(
 
 
 def jointly(uniform: list[dict], adaptive: list[dict], refs: dict[str, float]) -> dict:
-    """The target for all QUANTITIES at once: the first uniform mesh and the first adaptive
-    level from which every quantity stays within TOLERANCE of its reference, and whether the
-    adaptive one has at most a tenth of the unknowns and less (cumulative) wall time."""
+    """The target for the quantities of ``refs`` at once: the first uniform mesh and the first
+    adaptive level from which every one stays within TOLERANCE of its reference, and whether
+    the adaptive one has at most a tenth of the unknowns and less (cumulative) wall time."""
 
     def first(rows: list[dict], *, cumulative: bool) -> dict | None:
         found = [first_within(rows, q, refs[q], cumulative=cumulative, stays=True) for q in refs]
@@ -72,23 +79,110 @@ def jointly(uniform: list[dict], adaptive: list[dict], refs: dict[str, float]) -
 
     u, a = first(uniform, cumulative=False), first(adaptive, cumulative=True)
     ok = bool(u and a and a["dofs"] <= u["dofs"] / 10 and a["wall_time_s"] < u["wall_time_s"])
-    return {"uniform": u, "adaptive": a, "target_met": ok}
+    return {"quantities": list(refs), "uniform": u, "adaptive": a, "target_met": ok}
 
 
-def rescore(path: Path) -> dict:
-    """An earlier record of this script with ``jointly`` (re)computed from its levels."""
+def reference(extrapolated: dict) -> tuple[float, str]:
+    """(the reference of one quantity, where it comes from): the Richardson value where the
+    uniform sequence is asymptotic, else its finest value."""
+    if extrapolated["asymptotic"]:
+        return extrapolated["value"], "Richardson"
+    return extrapolated["finest"], "finest uniform"
+
+
+def score(uniform: dict, adaptive: list[dict], stop: str) -> dict:
+    """One adaptive run scored against the ``uniform`` record (uniform_record's shape): per
+    quantity of SCORED, the first uniform mesh and adaptive level within TOLERANCE of the
+    reference (and from which the sequence stays there), and the target for each set of JOINT
+    at once."""
+    levels = uniform["levels"]
+    run: dict = {"levels": adaptive, "stop": stop, "quantities": {}}
+    for q in SCORED:
+        e = uniform["extrapolated"][q]
+        ref, source = reference(e)
+        entry = {
+            "reference": ref,
+            "reference_from": source,
+            "reference_error_estimate": e["error_estimate"],
+            "reference_last_change": e["last_change"],
+        }
+        for stays in (False, True):
+            u = first_within(levels, q, ref, cumulative=False, stays=stays)
+            a = first_within(adaptive, q, ref, cumulative=True, stays=stays)
+            ok = (
+                u is not None
+                and a is not None
+                and a["dofs"] <= u["dofs"] / 10
+                and a["wall_time_s"] < u["wall_time_s"]
+            )
+            tail = "_and_stays" if stays else ""
+            entry[f"uniform_first_within{tail}"] = u
+            entry[f"adaptive_first_within{tail}"] = a
+            entry[f"target_met{tail}"] = ok
+        run["quantities"][q] = entry
+    # per quantity: each of the issue's three within 1 %, with a tenth of the unknowns
+    run["target_met"] = all(run["quantities"][q]["target_met_and_stays"] for q in QUANTITIES)
+    for key, names in JOINT.items():
+        run[key] = jointly(levels, adaptive, {q: run["quantities"][q]["reference"] for q in names})
+    return run
+
+
+def target(record: dict) -> dict:
+    """What the record's runs meet, in each reading, and against which references."""
+    out: dict = {"tolerance": TOLERANCE, "readings": {}}
+    names = {"per_quantity": QUANTITIES, **JOINT}
+    for reading, quantities in names.items():
+        met = []
+        for name, run in record["indicators"].items():
+            ok = run["target_met"] if reading == "per_quantity" else run[reading]["target_met"]
+            if ok:
+                met.append(name)
+        some = next(iter(record["indicators"].values()))["quantities"]
+        out["readings"][reading] = {
+            "quantities": list(quantities),
+            "reference_from": {q: some[q]["reference_from"] for q in quantities},
+            "met_by": met,
+        }
+    return out
+
+
+def rescore(path: Path, *, uniform: dict | None = None) -> dict:
+    """An earlier record of this script scored again from its levels (no solves): the uniform
+    orders and Richardson values recomputed (from ``uniform``'s levels where given), and every
+    adaptive run scored against them."""
     record = json.loads(path.read_text())
-    for run in record["indicators"].values():
-        refs = {q: entry["reference"] for q, entry in run["quantities"].items()}
-        run["jointly"] = jointly(record["uniform"], run["levels"], refs)
-    record["jointly"] = record["indicators"][record["indicator"]]["jointly"]
+    levels = uniform["levels"] if uniform is not None else record["uniform"]
+    ref = uniform_record(levels, name=record["case"])
+    record["uniform"] = ref["levels"]
+    record["uniform_observed_orders"] = ref["observed_orders"]
+    record["uniform_extrapolated"] = ref["extrapolated"]
+    for name, run in record["indicators"].items():
+        record["indicators"][name] = {
+            **run,
+            **score(ref, run["levels"], run["stop"]),
+        }
+    return finish(record, record["indicator"])
+
+
+def finish(record: dict, first: str) -> dict:
+    """``record`` with the first indicator's run copied to the top level and ``target``."""
+    run = record["indicators"][first]
+    record.update(
+        indicator=first,
+        adaptive=run["levels"],
+        adaptive_stop=run["stop"],
+        quantities=run["quantities"],
+        target_met=run["target_met"],
+        **{key: run[key] for key in JOINT},
+    )
+    record["target"] = target(record)
     return record
 
 
-def uniform_record(levels: list[dict], cfg: config.Config) -> dict:
+def uniform_record(levels: list[dict], *, name: str) -> dict:
     """The convergence record (convergence.json's shape) of the uniform ``levels``."""
     record = {
-        "case": cfg.name,
+        "case": name,
         "ranks": MPI.COMM_WORLD.size,
         "ratio": convergence.RATIO,
         "levels": levels,
@@ -147,20 +241,28 @@ def main() -> int:
         choices=adaptivity.INDICATORS,
         help="the adaptive runs, one per indicator (the first is the record's 'adaptive')",
     )
+    ap.add_argument(
+        "--keep",
+        help="an earlier record of this script: keep its runs of the indicators not solved "
+        "here, scored against this uniform sequence",
+    )
     ap.add_argument("--out", default=str(ROOT / "benchmarks" / "adaptivity.json"))
     ap.add_argument("--max-dofs", type=int, default=150_000, help="the adaptive run's limit")
     ap.add_argument(
         "--rescore",
-        help="an earlier record: add the all-quantities target from its levels (no solves)",
+        help="an earlier record: score its levels again (no solves), against the uniform "
+        "levels of --uniform where given",
     )
     args = ap.parse_args()
     comm = MPI.COMM_WORLD
     if args.rescore:
-        record = rescore(Path(args.rescore))
+        given = json.loads(Path(args.uniform).read_text()) if args.uniform else None
+        if given is not None and "levels" not in given:
+            given = {"levels": given["uniform"]}
+        record = rescore(Path(args.rescore), uniform=given)
         if comm.rank == 0:
             Path(args.out).write_text(json.dumps(record, indent=2) + "\n")
-            for name, run in record["indicators"].items():
-                print(f"{name}: all quantities at once: {run['jointly']}")
+            report(record)
         return 0
     cfg = config.load("paper-slip").with_overrides({"material.theta": 30.0})
     if args.uniform:
@@ -169,7 +271,7 @@ def main() -> int:
     else:
         levels = convergence.study(cfg, levels=4, comm=comm, log=print)["levels"]
     extend(levels, cfg, count=args.extend, grid_sequence=args.grid_sequence)
-    uniform = uniform_record(levels, cfg)
+    uniform = uniform_record(levels, name=cfg.name)
     if args.uniform_out and comm.rank == 0:
         Path(args.uniform_out).parent.mkdir(parents=True, exist_ok=True)
         Path(args.uniform_out).write_text(json.dumps(uniform, indent=2) + "\n")
@@ -182,66 +284,45 @@ def main() -> int:
         "ranks": comm.size,
         "tolerance": TOLERANCE,
         "uniform": uniform["levels"],
+        "uniform_observed_orders": uniform["observed_orders"],
         "uniform_extrapolated": uniform["extrapolated"],
         "indicators": {},
     }
     for name in args.indicator:
         sim = adaptivity.run(cfg, comm=comm, tol=1e-4, max_dofs=args.max_dofs, indicator=name)
-        adaptive = sim.summary["adaptivity"]["levels"]
-        run = {"levels": adaptive, "stop": sim.summary["adaptivity"]["stop"], "quantities": {}}
-        met = True
-        for q in QUANTITIES:
-            e = uniform["extrapolated"][q]
-            ref, source = (
-                (e["value"], "Richardson") if e["asymptotic"] else (e["finest"], "finest uniform")
-            )
-            entry = {
-                "reference": ref,
-                "reference_from": source,
-                "reference_error_estimate": e["error_estimate"],
-                "reference_last_change": e["last_change"],
-            }
-            for stays in (False, True):
-                u = first_within(uniform["levels"], q, ref, cumulative=False, stays=stays)
-                a = first_within(adaptive, q, ref, cumulative=True, stays=stays)
-                ok = (
-                    u is not None
-                    and a is not None
-                    and a["dofs"] <= u["dofs"] / 10
-                    and a["wall_time_s"] < u["wall_time_s"]
-                )
-                tail = "_and_stays" if stays else ""
-                entry[f"uniform_first_within{tail}"] = u
-                entry[f"adaptive_first_within{tail}"] = a
-                entry[f"target_met{tail}"] = ok
-            met = met and entry["target_met_and_stays"]
-            run["quantities"][q] = entry
-        run["target_met"] = met
-        refs = {q: entry["reference"] for q, entry in run["quantities"].items()}
-        run["jointly"] = jointly(uniform["levels"], adaptive, refs)
-        record["indicators"][name] = run
-    first = record["indicators"][args.indicator[0]]
-    record.update(
-        indicator=args.indicator[0],
-        adaptive=first["levels"],
-        adaptive_stop=first["stop"],
-        quantities=first["quantities"],
-        target_met=first["target_met"],
-        jointly=first["jointly"],
-    )
+        block = sim.summary["adaptivity"]
+        record["indicators"][name] = {
+            "max_dofs": args.max_dofs,
+            **score(uniform, block["levels"], block["stop"]),
+        }
+    if args.keep:
+        earlier = json.loads(Path(args.keep).read_text())["indicators"]
+        for name, run in earlier.items():
+            if name not in record["indicators"]:
+                record["indicators"][name] = {**run, **score(uniform, run["levels"], run["stop"])}
+    record = finish(record, args.indicator[0])
     if comm.rank == 0:
         Path(args.out).write_text(json.dumps(record, indent=2) + "\n")
-        for name, run in record["indicators"].items():
-            for q, r in run["quantities"].items():
-                print(
-                    f"{name}: {q}: reference {r['reference']:.6g} ({r['reference_from']}); "
-                    f"uniform {r['uniform_first_within_and_stays']}; adaptive "
-                    f"{r['adaptive_first_within_and_stays']}; target met: "
-                    f"{r['target_met_and_stays']}"
-                )
-            print(f"{name}: target met: {run['target_met']}")
+        report(record)
         print(f"record in {args.out}")
     return 0
+
+
+def report(record: dict) -> None:
+    """The scores of every run, and the readings of the target, on the screen."""
+    for name, run in record["indicators"].items():
+        for q, r in run["quantities"].items():
+            print(
+                f"{name}: {q}: reference {r['reference']:.6g} ({r['reference_from']}); "
+                f"uniform {r['uniform_first_within_and_stays']}; adaptive "
+                f"{r['adaptive_first_within_and_stays']}; target met: "
+                f"{r['target_met_and_stays']}"
+            )
+        print(f"{name}: target met per quantity: {run['target_met']}")
+        for key in JOINT:
+            print(f"{name}: {key}: {run[key]}")
+    for reading, entry in record["target"]["readings"].items():
+        print(f"target, {reading}: met by {entry['met_by'] or 'none'} ({entry['reference_from']})")
 
 
 if __name__ == "__main__":
