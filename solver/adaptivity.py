@@ -14,7 +14,7 @@ pressure frozen) transposed, loaded by J′ and solved in P2, and the residual, 
 z − i_h z, is localised by the P1 partition of unity; and ``dwr-front``, which marks the union
 of dwr's Dörfler set and that of the slip-area indicator (:func:`front_indicator`): the area of
 the cells whose stick/slip count can still change, those the front crosses and their
-neighbours.
+neighbours.  ``dwr-front`` is the default.
 
 The energy indicator.  Each layer α solves −div(e σ^α) ∓ σ_T = 0
 with the friction force σ_T (on layer 1, −σ_T on layer 2) as a load.  Per cell K, in energy
@@ -54,7 +54,9 @@ DEFAULT_MAX_DOFS = 200_000
 DORFLER = 0.5  # the marked cells carry this fraction of the estimated error squared
 MAX_LEVELS = 25
 INDICATORS = ("zz", "dwr", "dwr-front")
-DEFAULT_INDICATOR = "zz"
+# dwr-front: dissipation, Rx and slip area within 1 % at once with the fewest unknowns (the
+# benchmark in docs/convergence.md); zz and dwr stay available
+DEFAULT_INDICATOR = "dwr-front"
 ADAPTED_MESH_PICTURE = figures.ADAPTED_MESH_FIGURE
 
 

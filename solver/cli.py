@@ -323,8 +323,9 @@ def _add_adapt_options(run: argparse.ArgumentParser) -> None:
     run.add_argument(
         "--adapt-tol",
         type=_float,
-        help="stop when the relative error estimate is below TOL (default 0.05; with "
-        "--adapt-indicator dwr the estimate of the dissipation's relative error)",
+        help="stop when the relative error estimate is below TOL (default 0.05; the estimates "
+        "of the dissipation's and the slip area's relative errors for dwr-front, the "
+        "dissipation's for dwr, the energy estimate for zz)",
     )
     run.add_argument(
         "--adapt-max-dofs",
@@ -334,10 +335,10 @@ def _add_adapt_options(run: argparse.ArgumentParser) -> None:
     run.add_argument(
         "--adapt-indicator",
         choices=["zz", "dwr", "dwr-front"],
-        help="what the marking refines for: zz, the energy error (Zienkiewicz-Zhu plus the "
-        "friction part, the default), dwr, the error of the friction dissipation (a "
-        "dual-weighted residual), or dwr-front, dwr plus the cells at the stick/slip front "
-        "(the error of the slip area)",
+        help="what the marking refines for: dwr-front (the default), the error of the "
+        "friction dissipation (a dual-weighted residual) plus the cells at the stick/slip "
+        "front (the error of the slip area); dwr, the dissipation's only; or zz, the energy "
+        "error (Zienkiewicz-Zhu plus the friction part)",
     )
 
 

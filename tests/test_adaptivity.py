@@ -92,7 +92,7 @@ def test_two_ranks_equal_one(indicator) -> None:
 
 
 @pytest.mark.serial_only
-@pytest.mark.parametrize("indicator", [None, "dwr", "dwr-front"])
+@pytest.mark.parametrize("indicator", [None, "zz", "dwr"])  # None: the default, dwr-front
 def test_adapt_command(tmp_path, indicator) -> None:
     out = tmp_path / "adapt"
     choice = () if indicator is None else ("--adapt-indicator", indicator)
@@ -115,11 +115,11 @@ def test_adapt_command(tmp_path, indicator) -> None:
     summary = json.loads((out / "summary.json").read_text())
     block = summary["adaptivity"]
     assert {"levels", "converged"} <= set(block) and len(block["levels"]) >= 2
-    assert block["indicator"] == (indicator or "zz")
+    assert block["indicator"] == (indicator or "dwr-front")
     for row in block["levels"]:
-        if indicator is not None:
+        if indicator != "zz":
             assert row["estimate_dissipation"] > 0.0
-        if indicator == "dwr-front":  # no front where nothing slides (8 x 4 may stick)
+        if indicator is None:  # dwr-front; no front where nothing slides (8 x 4 may stick)
             assert row["estimate_slip_area"] >= 0.0
             assert (row["estimate_slip_area"] > 0.0) == (row["slip_area_fraction"] > 0.0)
     assert (out / adaptivity.ADAPTED_MESH_PICTURE).stat().st_size > 10_000
