@@ -1,7 +1,9 @@
 """Adaptive against uniform refinement on paper-slip at θ = 30°, η = 1.87 MPa.
 
     ./warpweft shell python3 benchmarks/adaptivity.py [--uniform F] [--extend K
-        [--grid-sequence G] [--uniform-out F]] [--indicator NAME] [--no-adaptive] [--out F]
+        [--grid-sequence G] [--uniform-out F]] [--indicator NAME ...] [--keep F]
+        [--max-dofs N] [--no-adaptive] [--out F]
+    ./warpweft shell python3 benchmarks/adaptivity.py --rescore F [--uniform F] [--out F]
 
 The uniform sequence is ``warpweft converge paper-slip --theta 30`` (34 × 19 to 272 × 152
 quadrilaterals), solved here unless ``--uniform`` names the convergence.json of such a run (or a
@@ -10,16 +12,21 @@ meshes, each twice the last one's nx × ny, solved with nested iteration from G 
 (``solver.grid_sequence``, same answer as a cold start, to the Newton tolerance), and recomputes
 the observed orders and Richardson values; ``--uniform-out`` writes that record in the shape of
 convergence.json.  The adaptive sequence is ``warpweft run paper-slip --theta 30 --adapt``
-(triangles, from 34 × 19) with the indicator ``--indicator``.
+(triangles, from 34 × 19) with each ``--indicator`` (default: dwr-front, dwr, then zz), up to
+``--max-dofs`` unknowns; ``--keep`` keeps an earlier record's runs of the other indicators,
+scored against this uniform sequence.  ``--rescore`` scores an earlier record again from its
+levels, against the uniform levels of ``--uniform`` where given (no solves).
 
 The reference of each quantity is the Richardson value of the uniform sequence where it is
-asymptotic, else the finest uniform value (and the record says which).  For each quantity the
-record names the first uniform mesh and the first adaptive level within 1 % of the reference,
-and the first from which the sequence stays within 1 % (``*_and_stays``), with their unknowns and
-wall times (the adaptive time is the sum over its levels, estimates included, since each level
-needs the one before), and whether adaptivity met the target: every quantity within 1 % (and
-staying there) with at most 1/10 of the unknowns and less wall time than the uniform mesh that
-does so.  One adaptive run per ``--indicator`` (default: dwr, dwr-front, then zz).
+asymptotic, else the finest uniform value (and the record says which).  For each quantity of
+SCORED the record names the first uniform mesh and the first adaptive level within 1 % of the
+reference, and the first from which the sequence stays within 1 % (``*_and_stays``), with their
+unknowns and wall times (the adaptive time is the sum over its levels, estimates included,
+since each level needs the one before).  The target, read three ways: ``target_met``, each of
+QUANTITIES within 1 % (and staying there) with at most 1/10 of the unknowns and less wall time
+than the uniform mesh that does so; and for each set of JOINT (``jointly``: QUANTITIES;
+``jointly_clear_slip``: the slip area counted at 10 ε) the same for the set at once.
+``target`` names, per reading, the indicators that meet it and where each reference comes from.
 """
 
 from __future__ import annotations
@@ -143,6 +150,12 @@ def target(record: dict) -> dict:
             "reference_from": {q: some[q]["reference_from"] for q in quantities},
             "met_by": met,
         }
+    out["statement"] = "; ".join(
+        f"{reading}: met by {', '.join(entry['met_by']) or 'no indicator'} ("
+        + ", ".join(f"{q} against the {src} value" for q, src in entry["reference_from"].items())
+        + ")"
+        for reading, entry in out["readings"].items()
+    )
     return out
 
 
@@ -237,7 +250,7 @@ def main() -> int:
     ap.add_argument(
         "--indicator",
         nargs="+",
-        default=["dwr", "dwr-front", "zz"],
+        default=["dwr-front", "dwr", "zz"],
         choices=adaptivity.INDICATORS,
         help="the adaptive runs, one per indicator (the first is the record's 'adaptive')",
     )
@@ -321,8 +334,7 @@ def report(record: dict) -> None:
         print(f"{name}: target met per quantity: {run['target_met']}")
         for key in JOINT:
             print(f"{name}: {key}: {run[key]}")
-    for reading, entry in record["target"]["readings"].items():
-        print(f"target, {reading}: met by {entry['met_by'] or 'none'} ({entry['reference_from']})")
+    print(f"target: {record['target']['statement']}")
 
 
 if __name__ == "__main__":
