@@ -2,20 +2,21 @@
 
 ``solver.linear`` chooses (see benchmarks/README.md for the measurements):
 
-- ``"direct"``: MUMPS Cholesky/LU on the mixed (u¹, u²) layout, as the inner solvers set it;
-- ``"iterative"``: the *blocked* layout, one vector field (u¹ₓ, u¹ᵧ, u²ₓ, u²ᵧ) of block size 4,
-  where the friction term, which couples the layers node by node, is point-block diagonal;
-  CG preconditioned by smoothed-aggregation GAMG with the rigid motions of both layers as the
-  near-nullspace and Chebyshev/point-block-Jacobi smoothing, Eisenstat–Walker forcing (an
-  inexact Newton step) and the multigrid interpolation kept across Newton and outer steps;
+- ``"direct"``: MUMPS Cholesky/LU, as the inner solvers set it;
+- ``"iterative"``: CG preconditioned by smoothed-aggregation GAMG with the rigid motions of
+  both layers as the near-nullspace and Chebyshev/point-block-Jacobi smoothing,
+  Eisenstat–Walker forcing (an inexact Newton step) and the multigrid interpolation kept
+  across Newton and outer steps;
 - ``"auto"``: iterative from :data:`AUTO_CROSSOVER` unknowns on, direct below.
 
 With :data:`WD_SPLIT` the iterative path's preconditioner works in the variables
 (w, d) = ((u¹ + u²)/2, u¹ − u²) of each node (:class:`WDSplit`); it is off by default.
 
-The iterative path needs a model that derives from an energy with the friction at the Gauss
-or vertex points (regularised friction, outer pressure loop); exact friction and the coupled
-pressure keep the mixed space and the direct solver.
+Both work on the *blocked* layout, one vector field (u¹ₓ, u¹ᵧ, u²ₓ, u²ᵧ) of block size 4, where
+the friction term, which couples the layers node by node, is point-block diagonal: the model
+uses it wherever it derives from an energy of the two displacements alone (regularised
+friction, outer pressure loop).  Exact friction and the coupled pressure keep the mixed space
+(u¹, u², λ or p) and the direct solver.
 """
 
 from __future__ import annotations

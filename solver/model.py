@@ -191,17 +191,22 @@ class TwoLayerModel:
         vec = basix.ufl.element("Lagrange", cell, 1, shape=(self.kinematics.components,))
         p_elem = quadrature.pressure_element(cell)
         extra = [*law.extra_elements(vec), *self.coupling.extra_elements(p_elem)]
-        # the layout: blocked (one 4-component field, (u¹ₓ, u¹ᵧ, u²ₓ, u²ᵧ) per node) for the
-        # iterative linear solver, else the mixed space (u¹, u²[, λ][, p]); see solver/linear.py
+        # the layout: blocked (one 4-component field, (u¹ₓ, u¹ᵧ, u²ₓ, u²ᵧ) per node) wherever
+        # the unknowns are the two displacements alone, else the mixed space (u¹, u²[, λ][, p]);
+        # see solver/linear.py.  Either linear solver works on the blocked layout; its block
+        # size 4 makes the sparsity pattern and the insertion 16 times cheaper than the mixed
+        # space's scalar dofs.
         dofs = 2 * self.kinematics.components * mesh.topology.index_map(0).size_global
-        self.linear = linear.resolve(cfg["solver"]["linear"], dofs)
         self.blocked = (
-            self.linear == "iterative"
-            and self.BLOCKED_LAYOUT
+            self.BLOCKED_LAYOUT
             and self.potential
             and self.kinematics.components == 2
             and boundary_values is None
         )
+        choice = cfg["solver"]["linear"]
+        self.linear = linear.resolve(choice, dofs)
+        if choice == "auto" and not self.blocked:  # CG + GAMG needs the blocked layout
+            self.linear = "direct"
         if self.blocked:  # V: the unknowns
             self.V = fem.functionspace(mesh, basix.ufl.element("Lagrange", cell, 1, shape=(4,)))
         else:

@@ -338,7 +338,7 @@ def _run_static(
         solve_s = time.perf_counter() - t0 - setup_s
         linear_solver = linear.describe(
             newton.snes,
-            kind="iterative" if model.blocked else "direct",
+            kind=model.linear,
             layout="blocked" if model.blocked else "mixed",
             iterations=newton.linear_iterations,
         )
@@ -628,19 +628,20 @@ def inner_solver(model: TwoLayerModel, cfg: Config, *, options: dict[str, Any]) 
                 "solver.linear = 'iterative' needs contact.friction = 'regularised' and "
                 "contact.pressure = 'outer' (the blocked layout)"
             )
-    if model.blocked:  # CG + GAMG; the user's options come last
+    iterative = model.linear == "iterative"
+    if iterative:  # CG + GAMG; the user's options come last
         options = {**linear.ITERATIVE_PETSC, **options}
     kwargs = {"options": options, "atol_factor": cfg["solver"]["atol_factor"]}
     if inner == "substitution":
         solver = SubstitutionSolver(model, **kwargs)
     elif inner == "primal-dual" or (inner == "auto" and smooth):
         extra = {}
-        if model.blocked:  # iterative: the multigrid setup kept while CG needs few iterations
+        if iterative:  # the multigrid setup kept while CG needs few iterations
             extra = {"refactor_its": linear.REFRESH_ITS, "reuse_drop": linear.REFRESH_DROP}
         solver = PrimalDualNewtonSolver(model, **kwargs, **extra)
     else:
         solver = NewtonSolver(model.residual, model.jacobian, model.u, model.bcs, **kwargs)
-    if model.blocked:
+    if iterative:
         solver.set_near_nullspace(linear.rigid_motions(model.V))
         if linear.WD_SPLIT:
             linear.precondition_in_wd(solver.snes.getKSP())

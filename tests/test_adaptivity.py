@@ -223,13 +223,12 @@ def test_dwr_estimate_points_at_the_finer_mesh(solved, finer) -> None:
     assert abs(coarse + signed - fine) < 0.6 * abs(coarse - fine), (coarse, signed, fine)
 
 
-def test_dwr_same_on_the_blocked_layout(solved) -> None:
-    """The iterative linear solver's blocked layout (u¹ₓ, u¹ᵧ, u²ₓ, u²ᵧ per node) gives the
-    indicator of the mixed space, to the linear solver's tolerance."""
+def test_dwr_same_with_the_iterative_solver(solved) -> None:
+    """CG + GAMG gives the indicator of the direct solver, to the linear solver's tolerance."""
     from solver import simulation
 
     blocked = simulation.run(solved.cfg.with_overrides({"solver.linear": "iterative"}), quiet=True)
-    assert blocked.model.blocked and not solved.model.blocked
+    assert (blocked.model.linear, solved.model.linear) == ("iterative", "direct")
     comm = solved.model.mesh.comm
     nq = solved.model.Q.dofmap.index_map.size_local
     results = []

@@ -66,7 +66,7 @@ def test_direct_summary_says_what_ran():
     ls = s["linear_solver"]
     assert (ls["kind"], ls["layout"], ls["pc"], ls["factor_package"]) == (
         "direct",
-        "mixed",
+        "blocked",
         "cholesky",
         "mumps",
     )
@@ -167,7 +167,8 @@ def test_auto_chooses_by_size():
     assert linear.resolve("auto", linear.AUTO_CROSSOVER) == "iterative"
     assert linear.resolve("direct", 10**9) == "direct"
     cfg = config.load("paper").with_overrides({**SMALL, "solver.linear": "auto"})
-    assert not simulation.build_model(cfg).blocked  # a small mesh: direct
+    model = simulation.build_model(cfg)
+    assert model.linear == "direct" and model.blocked  # a small mesh: direct, on the blocks
 
 
 def test_iterative_needs_the_energy():
