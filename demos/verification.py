@@ -134,8 +134,8 @@ previous = None
 for k in range(2, 9):
     eps = 10.0**-k
     reg.params.eps.value = eps
-    for i in (0, 1):  # start from the exact solution: the problem with p frozen is convex
-        reg.u.sub(i).interpolate(exact.model.u.sub(i))
+    # start from the exact solution: the problem with p frozen is convex
+    reg.set_layers(exact.model.u1, exact.model.u2)
     reg.p.interpolate(exact.model.p)
     r = nonlinear.outer_loop(reg, newton, tol=1e-12, max_outer=30, log=lambda _: None)
     sr = postprocess.summarise(reg)

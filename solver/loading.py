@@ -148,7 +148,7 @@ class LoadFactor(FixedValues):
                 for comp, value in enumerate((*item.value, *extra)):
                     if value is None:  # "free"
                         continue
-                    sub = model.V.sub(layer - 1).sub(comp)
+                    sub = model.component_space(layer, comp)
                     dofs = fem.locate_dofs_topological(sub, fdim, facets)
                     self.g_final.x.array[dofs] = value
                     constrained.append(dofs)

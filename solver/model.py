@@ -418,6 +418,21 @@ class TwoLayerModel:
         target.interpolate(self.shear_expr)
         target.x.scatter_forward()
 
+    def set_layers(self, u1: ufl.core.expr.Expr, u2: ufl.core.expr.Expr) -> None:
+        """u ← (u¹, u²) from two vector expressions on this mesh (Functions of W, another
+        model's ``u1``/``u2``, or constants), whatever the layout; the other fields of the mixed
+        space (λ, p) are left as they are."""
+        points = self.W.element.interpolation_points()
+        if self.blocked:  # (u¹ₓ, u¹ᵧ, u²ₓ, u²ᵧ) per node
+            both = ufl.as_vector([u1[0], u1[1], u2[0], u2[1]])
+            self.u.interpolate(fem.Expression(both, self.V.element.interpolation_points()))
+        else:
+            for i, value in enumerate((u1, u2)):
+                layer = fem.Function(self.W)
+                layer.interpolate(fem.Expression(ufl.as_vector(value), points))
+                self.u.sub(i).interpolate(layer)
+        self.u.x.scatter_forward()
+
     def layer_displacement(self, layer: int, name: str) -> fem.Function:
         """u¹ or u² as a Function of the vector P1/Q1 space W."""
         out = fem.Function(self.W, name=name)

@@ -14,7 +14,6 @@ from __future__ import annotations
 from collections.abc import Callable
 
 import numpy as np
-import ufl
 from dolfinx import fem
 
 from .model import TwoLayerModel
@@ -46,13 +45,8 @@ def carry_state(old: TwoLayerModel) -> Callable[[TwoLayerModel], None]:
     extra = _extra_fields(old)
 
     def initial(model: TwoLayerModel) -> None:
-        u1, u2 = (_onto(model.W, layer) for layer in layers)
-        if model.blocked:  # (u¹ₓ, u¹ᵧ, u²ₓ, u²ᵧ) per node
-            both = ufl.as_vector([u1[0], u1[1], u2[0], u2[1]])
-            model.u.interpolate(fem.Expression(both, model.V.element.interpolation_points()))
-        else:
-            model.u.sub(0).interpolate(u1)
-            model.u.sub(1).interpolate(u2)
+        model.set_layers(*(_onto(model.W, layer) for layer in layers))
+        if not model.blocked:
             mine = _extra_fields(model)
             if len(mine) == len(extra):
                 for i, (source, like) in enumerate(zip(extra, mine, strict=True), start=2):

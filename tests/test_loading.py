@@ -56,6 +56,19 @@ def _values_on(bcs, size: int) -> np.ndarray:
     return out
 
 
+def _by_point(model: TwoLayerModel, values: np.ndarray) -> np.ndarray:
+    """The owned ``values`` of u's dofs ordered by layer, component and point: the same order
+    whatever the layout (the blocked 4-component field, or the mixed space of forming)."""
+    out = []
+    for layer in (1, 2):
+        for comp in (0, 1):
+            space, dofs = model.component_space(layer, comp).collapse()
+            n = space.dofmap.index_map.size_local
+            x = space.tabulate_dof_coordinates()[:n]
+            out.append(values[np.asarray(dofs)[:n]][np.lexsort((x[:, 1], x[:, 0]))])
+    return np.concatenate(out)
+
+
 @pytest.mark.parametrize("t", [0.25, 1.0])
 def test_load_factor_is_t_times_the_fixed_values(t: float) -> None:
     """A load factor t prescribes t g on exactly the dofs that the fixed values prescribe g."""
@@ -64,9 +77,7 @@ def test_load_factor_is_t_times_the_fixed_values(t: float) -> None:
     fixed = TwoLayerModel(plate, cfg)
     model = forming.FormingModel(plate, cfg)
     model.set_load(t)
-    n = fixed.V.dofmap.index_map.size_local * fixed.V.dofmap.index_map_bs
-    want = _values_on(fixed.bcs, fixed.u.x.array.size)[:n]
-    got = _values_on(model.bcs, model.u.x.array.size)[:n]
+    want, got = (_by_point(m, _values_on(m.bcs, m.u.x.array.size)) for m in (fixed, model))
     assert np.array_equal(np.isnan(want), np.isnan(got))
     held = ~np.isnan(want)
     assert COMM.allreduce(int(held.sum()), op=MPI.SUM) > 0
@@ -83,7 +94,7 @@ def test_traction_work_is_scaled_by_the_load_factor() -> None:
         (TwoLayerModel(plate, cfg), 1.0),
         (forming.FormingModel(plate, cfg), 0.5),
     ):
-        model.u.sub(0).interpolate(lambda x: np.vstack([np.ones(x.shape[1]), 0.0 * x[0]]))
+        model.set_layers(*(fem.Constant(model.mesh, np.array(v)) for v in ([1.0, 0.0], [0.0, 0.0])))
         if factor != 1.0:
             model.set_load(factor)
         work = model.supports.external(model.external)

@@ -145,12 +145,13 @@ def affine_bcs(model: TwoLayerModel, G: np.ndarray, c: np.ndarray) -> list[fem.D
     facets = dmesh.exterior_facet_indices(mesh.topology)
     bcs = []
     for layer in (1, 2):
-        sub = model.layer_space(layer)
-        collapsed, _ = sub.collapse()
-        g = fem.Function(collapsed)
-        g.interpolate(lambda x: G @ x[:2] + c[:, None])
-        dofs = fem.locate_dofs_topological((sub, collapsed), fdim, facets)
-        bcs.append(fem.dirichletbc(g, dofs, sub))
+        for comp in (0, 1):
+            sub = model.component_space(layer, comp)
+            collapsed, _ = sub.collapse()
+            g = fem.Function(collapsed)
+            g.interpolate(lambda x, comp=comp: (G @ x[:2] + c[:, None])[comp])
+            dofs = fem.locate_dofs_topological((sub, collapsed), fdim, facets)
+            bcs.append(fem.dirichletbc(g, dofs, sub))
     return bcs
 
 
@@ -436,7 +437,10 @@ def _directional_derivative_error(model: TwoLayerModel) -> float:
     from dolfinx.fem import petsc as fem_petsc
 
     u0, du = fem.Function(model.V), fem.Function(model.V)
-    for i in range(model.V.num_sub_spaces):
+    if model.blocked:  # (u¹ₓ, u¹ᵧ, u²ₓ, u²ᵧ) per node: u¹ and u² as in the mixed space below
+        u0.interpolate(lambda x: np.vstack([_smooth(0.3, 0.0, 2)(x), _smooth(0.6, 0.1, 2)(x)]))
+        du.interpolate(lambda x: np.vstack([_smooth(1.0, 0.7, 2)(x), _smooth(1.0, 1.7, 2)(x)]))
+    for i in range(0 if model.blocked else model.V.num_sub_spaces):
         n = model.V.sub(i).num_sub_spaces
         if n > 0:  # u¹, u², λ
             u0.sub(i).interpolate(_smooth(0.3 * (i + 1), 0.1 * i, n))
@@ -486,7 +490,8 @@ def test_every_combination_is_built_or_refused_in_one_line(kin, law, rule, press
         return
     model = TwoLayerModel(plate, cfg, **parts)
     extras = (law == "exact") + (pressure == "coupled")
-    assert model.V.num_sub_spaces == 2 + extras
+    assert model.blocked == (model.potential and model.kinematics.components == 2)
+    assert model.V.num_sub_spaces == (4 if model.blocked else 2 + extras)
     assert model.potential == (law != "exact" and pressure == "outer")
     assert model.P.element.basix_element.degree == (1 if rule == "vertex" else 0)
     assert _directional_derivative_error(model) < 1e-6
