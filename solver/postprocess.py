@@ -62,13 +62,15 @@ def reaction(model: TwoLayerModel, boundary: str) -> dict[str, float]:
     return reactions(model, [boundary])[boundary]
 
 
-def slip_area_fraction(model: TwoLayerModel) -> float:
+def slip_area_fraction(model: TwoLayerModel, *, area: float | None = None) -> float:
     """The fraction of the plate's area where the layers slide, counted at the friction's own
     points: |u¹ − u²| ≥ ε at the Gauss points, or exact friction's active set at the vertices
-    (``slip_area_fraction`` of summary.json; ``slip_area_points`` names the set)."""
+    (``slip_area_fraction`` of summary.json; ``slip_area_points`` names the set).  ``area``:
+    the plate's area by the friction's quadrature, if known."""
     comm = model.mesh.comm
     dxf = model.dx_friction
-    area = _sum(comm, fem.form(fem.Constant(model.mesh, 1.0) * dxf))
+    if area is None:
+        area = _sum(comm, fem.form(fem.Constant(model.mesh, 1.0) * dxf))
     return _sum(comm, fem.form(model.sliding() * dxf)) / area
 
 
@@ -80,7 +82,8 @@ def summarise(model: TwoLayerModel) -> dict[str, Any]:
     area = _sum(comm, fem.form(fem.Constant(model.mesh, 1.0) * dx))
     slip = model.slip
     dxf = model.dx_friction
-    area_f = _sum(comm, fem.form(fem.Constant(model.mesh, 1.0) * dxf))
+    # the Gauss rule of the friction is the model's own: the same area
+    area_f = area if dxf == dx else _sum(comm, fem.form(fem.Constant(model.mesh, 1.0) * dxf))
     # the slip that clearly exceeds the regularisation: the stick zone's points sit below ε
     threshold = CLEAR_SLIP_FACTOR * prm.eps
     clear = ufl.conditional(ufl.ge(ufl.dot(slip, slip), threshold**2), 1.0, 0.0)
@@ -97,7 +100,7 @@ def summarise(model: TwoLayerModel) -> dict[str, Any]:
         "reaction_right": reactions_["loaded"],
         "reaction_left": reactions_["clamped"],
         "max_slip": max_slip,
-        "slip_area_fraction": slip_area_fraction(model),
+        "slip_area_fraction": slip_area_fraction(model, area=area_f),
         "slip_area_points": "vertices" if model.nodal else "quadrature",
         "clear_slip_area_fraction": _sum(comm, fem.form(clear * dxf)) / area_f,
         "clear_slip_threshold_mm": CLEAR_SLIP_FACTOR * float(prm.eps.value),
