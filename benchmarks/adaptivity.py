@@ -230,7 +230,8 @@ def extend(levels: list[dict], cfg: config.Config, *, count: int, grid_sequence:
                 f"uniform {nx} x {ny}: {row['dofs']} unknowns, Rx = "
                 f"{row['reaction_right_x']:.6f} N, dissipation = "
                 f"{row['friction_dissipation']:.4f} N mm, slip area = "
-                f"{100 * row['slip_area_fraction']:.3f} % ({row['wall_time_s']:.1f} s, nested "
+                f"{100 * row['slip_area_fraction']:.3f} %, active area = "
+                f"{100 * row['active_area_fraction']:.4f} % ({row['wall_time_s']:.1f} s, nested "
                 f"iteration from {grid_sequence} coarser meshes)",
                 flush=True,
             )

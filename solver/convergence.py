@@ -50,6 +50,7 @@ QUANTITIES = (
     "friction_dissipation",
     "slip_area_fraction",
     "clear_slip_area_fraction",
+    "active_area_fraction",
     "max_slip",
     "slip_band_width_mm",
 )
@@ -71,6 +72,7 @@ UNITS = {
     "friction_dissipation": "N mm",
     "slip_area_fraction": "",
     "clear_slip_area_fraction": "",
+    "active_area_fraction": "",
     "max_slip": "mm",
     "slip_band_width_mm": "mm",
 }
@@ -249,6 +251,8 @@ def level_record(sim: simulation.Simulation) -> dict[str, Any]:
         "slip_area_fraction": s["slip_area_fraction"],
         "slip_area_points": s.get("slip_area_points", "quadrature"),
         "clear_slip_area_fraction": s["clear_slip_area_fraction"],
+        "active_area_fraction": s["active_area_fraction"],
+        "active_area_delta": s["active_area_delta"],
         "max_slip": s["max_slip"],
         "slip_band_width_mm": band["mean"],
         "slip_band_mm": {k: v for k, v in band.items() if k != "mean"},
@@ -314,7 +318,8 @@ def study(
             f"Rx = {row['reaction_right_x']:.6f} N, dissipation = "
             f"{row['friction_dissipation']:.4f} N mm, slip area = "
             f"{100 * row['slip_area_fraction']:.3f} % at the {row['slip_area_points']} (clear slip "
-            f"{100 * row['clear_slip_area_fraction']:.3f} %), band = "
+            f"{100 * row['clear_slip_area_fraction']:.3f} %), active area = "
+            f"{100 * row['active_area_fraction']:.3f} %, band = "
             f"{row['slip_band_width_mm']:.3f} mm ({row['wall_time_s']:.1f} s)"
         )
     _orders(record, record["levels"])

@@ -104,6 +104,8 @@ def summarise(model: TwoLayerModel) -> dict[str, Any]:
         "slip_area_points": "vertices" if model.nodal else "quadrature",
         "clear_slip_area_fraction": _sum(comm, fem.form(clear * dxf)) / area_f,
         "clear_slip_threshold_mm": CLEAR_SLIP_FACTOR * float(prm.eps.value),
+        "active_area_fraction": active_area_fraction(model),
+        "active_area_delta": ACTIVE_AREA_DELTA,
         "pressure": {
             "min": comm.allreduce(float(p_owned.min(initial=np.inf)), op=MPI.MIN),
             "max": comm.allreduce(float(p_owned.max(initial=-np.inf)), op=MPI.MAX),
@@ -129,6 +131,9 @@ def summarise(model: TwoLayerModel) -> dict[str, Any]:
 # tips an O(h) strip of them over; a slip ten times ε is past that strip on every mesh
 CLEAR_SLIP_FACTOR = 10.0
 
+# active_area_fraction counts r_h ≥ 1 − ACTIVE_AREA_DELTA (see docs/convergence.md)
+ACTIVE_AREA_DELTA = 0.5
+
 
 def recovered_traction(model: TwoLayerModel) -> fem.Function:
     """σ*_T: the friction traction σ_T averaged onto the vertices (P1), by the lumped L²
@@ -148,6 +153,101 @@ def recovered_traction(model: TwoLayerModel) -> fem.Function:
     out.x.array[:n] = rhs.array[:n] / mass.array[:n]
     out.x.scatter_forward()
     return out
+
+
+def recovered_bound(model: TwoLayerModel) -> fem.Function:
+    """(μp)*: the Coulomb bound μ p averaged onto the vertices by the same lumped L² projection
+    as :func:`recovered_traction` (over the friction's quadrature, with the pressure the friction
+    term uses), in both components of the vector P1 space W."""
+    w = ufl.TestFunction(model.W)
+    dxf = model.dx_friction
+    bound = model.params.mu * model.p_friction
+    rhs = fem.assemble_vector(fem.form(ufl.dot(ufl.as_vector([bound, bound]), w) * dxf))
+    mass = fem.assemble_vector(fem.form(ufl.dot(ufl.as_vector([1.0, 1.0]), w) * dxf))
+    for vec in (rhs, mass):
+        vec.scatter_reverse(la.InsertMode.add)
+    out = fem.Function(model.W, name="mu p recovered [MPa]")
+    n = model.W.dofmap.index_map.size_local * model.W.dofmap.index_map_bs
+    out.x.array[:n] = rhs.array[:n] / mass.array[:n]
+    out.x.scatter_forward()
+    return out
+
+
+def recovered_traction_ratio(model: TwoLayerModel) -> np.ndarray:
+    """r* = |σ*_T| / (μp)* at the vertices (the nodes of W, ghosts included): the recovered
+    traction over the recovered Coulomb bound, 0 where the bound vanishes.  1 where the bound is
+    active throughout a vertex's patch, below 1 where part of the patch sticks."""
+    traction = recovered_traction(model).x.array.reshape(-1, 2)
+    bound = recovered_bound(model).x.array.reshape(-1, 2)[:, 0]
+    size = np.linalg.norm(traction, axis=1)
+    return np.where(bound > 0.0, size / np.where(bound > 0.0, bound, 1.0), 0.0)
+
+
+def triangle_superlevel_area(values: np.ndarray, coords: np.ndarray, level: float) -> np.ndarray:
+    """Per triangle, the area of {f ≥ level} for the linear f with ``values`` (n, 3) at the
+    vertices ``coords`` (n, 3, 2): exact, by clipping the triangle at the level line.
+
+    With the values sorted f₀ ≤ f₁ ≤ f₂, the part below the level is the corner triangle at
+    vertex 0 when f₀ < level ≤ f₁ (area fraction (level − f₀)²/((f₁ − f₀)(f₂ − f₀))), and the
+    part above is the corner triangle at vertex 2 when f₁ < level < f₂ (fraction
+    (f₂ − level)²/((f₂ − f₀)(f₂ − f₁))); the divisors are positive in their cases."""
+    e1 = coords[:, 1] - coords[:, 0]
+    e2 = coords[:, 2] - coords[:, 0]
+    area = 0.5 * np.abs(e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0])
+    f0, f1, f2 = np.sort(values, axis=1).T
+    low = (f0 < level) & (level <= f1)
+    high = (f1 < level) & (level < f2)
+    one = np.ones_like(f0)
+    below = (level - f0) ** 2 / (np.where(low, f1 - f0, one) * np.where(low, f2 - f0, one))
+    above = (f2 - level) ** 2 / (np.where(high, f2 - f0, one) * np.where(high, f2 - f1, one))
+    fraction = np.where(f0 >= level, 1.0, 0.0)
+    fraction = np.where(low, 1.0 - below, fraction)
+    fraction = np.where(high, above, fraction)
+    return area * fraction
+
+
+# a quadrilateral (DOLFINx's vertex order: 0 (0,0), 1 (1,0), 2 (0,1), 3 (1,1)) as four
+# triangles around its centre, each an edge of the quadrilateral and the centre (index 4)
+_QUAD_TRIANGLES = np.array([[0, 1, 4], [1, 3, 4], [3, 2, 4], [2, 0, 4]])
+
+
+def superlevel_area(
+    space: fem.FunctionSpace, values: np.ndarray, level: float
+) -> tuple[float, float]:
+    """(area of {f_h ≥ level}, area of the mesh) for the P1/Q1 field f_h of ``space`` with nodal
+    ``values`` (one per node, ghosts included), summed over the ranks' owned cells.
+
+    A triangle is clipped exactly (:func:`triangle_superlevel_area`).  A quadrilateral is split
+    into four triangles around its centre, with the mean of its four values there (the
+    bilinear field's value at the centre), and f_h is taken linear on each: the area moves
+    continuously with the values, and is exact where f_h is affine."""
+    mesh = space.mesh
+    tdim = mesh.topology.dim
+    owned = mesh.topology.index_map(tdim).size_local
+    nodes = space.dofmap.list[:owned]
+    xyz = mesh.geometry.x[mesh.geometry.dofmap[:owned]][:, :, :2]
+    f = values[nodes]
+    if nodes.shape[1] == 4:  # quadrilaterals: add the centre, then the four triangles
+        f = np.concatenate([f, f.mean(axis=1, keepdims=True)], axis=1)
+        xyz = np.concatenate([xyz, xyz.mean(axis=1, keepdims=True)], axis=1)
+        f = f[:, _QUAD_TRIANGLES].reshape(-1, 3)
+        xyz = xyz[:, _QUAD_TRIANGLES].reshape(-1, 3, 2)
+    above = triangle_superlevel_area(f, xyz, level)
+    total = triangle_superlevel_area(np.ones_like(f), xyz, 0.0)
+    local = np.array([above.sum(), total.sum()])
+    above_all, total_all = mesh.comm.allreduce(local, op=MPI.SUM)
+    return float(above_all), float(total_all)
+
+
+def active_area_fraction(model: TwoLayerModel, *, delta: float | None = None) -> float:
+    """The fraction of the plate where the Coulomb bound is active, |σ_T| ≥ (1 − δ) μp, measured
+    on recovered fields: the area of {r_h ≥ 1 − δ}, r_h the P1 (Q1: four triangles) field of
+    r* = |σ*_T|/(μp)* (:func:`recovered_traction_ratio`), clipped exactly on each triangle
+    (``active_area_fraction`` of summary.json, ``active_area_delta`` = δ, default
+    :data:`ACTIVE_AREA_DELTA`).  It moves continuously with the front, not by rows of points."""
+    delta = ACTIVE_AREA_DELTA if delta is None else delta
+    above, total = superlevel_area(model.W, recovered_traction_ratio(model), 1.0 - delta)
+    return above / total
 
 
 def friction_points(model: TwoLayerModel, *, shape: tuple[int, ...] = ()) -> fem.FunctionSpace:

@@ -144,6 +144,23 @@ def test_clear_slip_area_converges_faster_than_the_eps_count() -> None:
     assert all(r["clear_slip_threshold_mm"] == pytest.approx(1e-4) for r in rows)
 
 
+def test_active_area_converges_under_refinement() -> None:
+    """paper-slip at θ = 30° on 34 × 19, 68 × 38, 136 × 76 (the front inside the first row of
+    elements on the first mesh): the area where the recovered Coulomb bound is active changes
+    monotonically and by at least 2.5 times less per halving (order > 1.3), while the count of
+    |ū| ≥ ε at the Gauss points still moves by more than twice as much as it does."""
+    base = config.load("paper-slip").with_overrides({"material.theta": 30.0})
+    rows = []
+    for nx, ny in ((34, 19), (68, 38), (136, 76)):
+        sim = simulation.run(base.with_overrides({"plate.nx": nx, "plate.ny": ny}), quiet=True)
+        rows.append(sim.summary)
+    active = [r["active_area_fraction"] for r in rows]
+    eps_count = [r["slip_area_fraction"] for r in rows]
+    (order,) = convergence.observed_orders(active)
+    assert order is not None and order > 1.3, active
+    assert abs(active[2] - active[1]) < 0.5 * abs(eps_count[2] - eps_count[1])
+
+
 def test_exact_friction_reports_one_point_set() -> None:
     cfg = config.load("paper-slip").with_overrides(
         {"plate.nx": 17, "plate.ny": 10, "contact.friction": "exact"}

@@ -113,3 +113,90 @@ def test_reactions_are_the_residual_tested_with_a_unit_field(case: str) -> None:
     assert sim.summary["reactions"] == forces
     total = sum(forces[name]["x"] for name in model.plate.tags)
     assert abs(total) <= 1e-6 * abs(forces["loaded"]["x"])
+
+
+# --- the area where the Coulomb bound is active ----------------------------------------------
+
+
+def test_triangle_clipping_of_a_linear_field() -> None:
+    """One triangle, values 0, 1, 2 at its vertices: the part below 1/2 is the corner triangle at
+    the vertex of value 0, with edges a quarter and a half of the triangle's, so 1/8 of it."""
+    coords = np.array([[[0.0, 0.0], [2.0, 0.0], [0.0, 4.0]]])  # area 4
+    for order in ([0, 1, 2], [2, 0, 1], [1, 2, 0]):  # the vertices in any order
+        values = np.array([[0.0, 1.0, 2.0]])[:, order]
+        xyz = coords[:, order]
+        assert postprocess.triangle_superlevel_area(values, xyz, 0.5)[0] == pytest.approx(3.5)
+        # above 3/2: the corner at the vertex of value 2, a quarter and a half of its edges
+        assert postprocess.triangle_superlevel_area(values, xyz, 1.5)[0] == pytest.approx(0.5)
+        assert postprocess.triangle_superlevel_area(values, xyz, -1.0)[0] == 4.0
+        assert postprocess.triangle_superlevel_area(values, xyz, 2.5)[0] == 0.0
+    flat = postprocess.triangle_superlevel_area(np.ones((1, 3)), coords, 1.0)  # f = level
+    assert flat[0] == 4.0
+
+
+@pytest.mark.parametrize(
+    "cell", ["quadrilateral", "triangle-right", "triangle-left", "triangle-crossed"]
+)
+def test_superlevel_area_is_exact_for_an_affine_field(cell: str) -> None:
+    """r = x/L + 0.3 y/W ≥ 0.6 on the L × W plate is the trapezoid x ≥ L (0.6 − 0.3 y/W), of
+    area 0.55 L W, crossing the cells obliquely; P1 on triangles and the four triangles of a
+    quadrilateral (centre value the mean: exact for an affine field) give it to round-off, on
+    any number of ranks."""
+    from dolfinx import fem, mesh
+
+    length, width = 450.0, 250.0
+    kind, _, diagonal = cell.partition("-")
+    options = {"diagonal": getattr(mesh.DiagonalType, diagonal)} if diagonal else {}
+    domain = mesh.create_rectangle(
+        MPI.COMM_WORLD,
+        [[0.0, 0.0], [length, width]],
+        [17, 10],
+        getattr(mesh.CellType, kind),
+        **options,
+    )
+    space = fem.functionspace(domain, ("Lagrange", 1))
+    x = space.tabulate_dof_coordinates()
+    values = x[:, 0] / length + 0.3 * x[:, 1] / width
+    above, total = postprocess.superlevel_area(space, values, 0.6)
+    assert total == pytest.approx(length * width, rel=1e-13)
+    assert above / total == pytest.approx(0.55, rel=1e-12)
+    # and a level outside the field's range counts all or nothing
+    assert postprocess.superlevel_area(space, values, -0.1)[0] == pytest.approx(total, rel=1e-13)
+    assert postprocess.superlevel_area(space, values, 1.5)[0] == 0.0
+
+
+def test_active_area_same_on_all_ranks_as_serial() -> None:
+    cfg = config.load("paper-slip").with_overrides(SLIDING)
+    world = simulation.run(cfg, comm=MPI.COMM_WORLD, quiet=True).summary
+    serial = simulation.run(cfg, comm=MPI.COMM_SELF, quiet=True).summary
+    assert 0.0 < world["active_area_fraction"] < 1.0
+    assert world["active_area_delta"] == postprocess.ACTIVE_AREA_DELTA
+    assert world["active_area_fraction"] == pytest.approx(
+        serial["active_area_fraction"], rel=1e-10
+    )
+
+
+def test_active_area_of_exact_friction_uses_the_vertex_multiplier() -> None:
+    """With exact friction (the vertex rule) the recovered ratio is |λ|/(μ p) at each vertex,
+    1 on the active set; the active area lies between the vertices' active set shrunk and
+    grown by the level set, so it is positive and below 1."""
+    sim = _solve("paper-slip", {**SLIDING, "contact.friction": "exact"})
+    model = sim.model
+    assert model.nodal
+    ratio = postprocess.recovered_traction_ratio(model)
+    lam = postprocess.interpolate(model.W, model.friction_law.lam, "lam").x.array.reshape(-1, 2)
+    mu_p = postprocess.interpolate(
+        model.W, model.params.mu * model.p_friction * ufl_ones(), "mu p"
+    ).x.array.reshape(-1, 2)[:, 0]
+    assert np.allclose(ratio, np.linalg.norm(lam, axis=1) / mu_p, rtol=1e-10, atol=1e-12)
+    active = postprocess.interpolate(model.W, model.sliding() * ufl_ones(), "a").x.array
+    on = active.reshape(-1, 2)[:, 0] > 0.5
+    tol = sim.cfg["solver"]["outer_tol"]  # λ is bounded by the pressure of the last solve
+    assert np.any(on) and np.allclose(ratio[on], 1.0, rtol=0.0, atol=tol)
+    assert 0.0 < sim.summary["active_area_fraction"] < 1.0
+
+
+def ufl_ones():
+    import ufl
+
+    return ufl.as_vector([1.0, 1.0])
