@@ -25,7 +25,9 @@ unknowns and wall times (the adaptive time is the sum over its levels, estimates
 since each level needs the one before).  The target, read three ways: ``target_met``, each of
 QUANTITIES within 1 % (and staying there) with at most 1/10 of the unknowns and less wall time
 than the uniform mesh that does so; and for each set of JOINT (``jointly``: QUANTITIES;
-``jointly_clear_slip``: the slip area counted at 10 ε) the same for the set at once.
+``jointly_clear_slip``: the slip area counted at 10 ε; ``jointly_active_area``: the slip area
+as the area where the recovered Coulomb bound is active) the same for the set at once.  A kept
+run from before a quantity was recorded is not scored on it (``note``).
 ``target`` names, per reading, the indicators that meet it and where each reference comes from.
 """
 
@@ -43,13 +45,15 @@ sys.path.insert(0, str(ROOT))
 
 from solver import adaptivity, config, convergence, simulation  # noqa: E402
 
-# the issue's three quantities; the slip area is also scored by the 10 ε count, which converges
+# the issue's three quantities; the slip area is also scored by the 10 ε count and by the area
+# where the recovered Coulomb bound is active (the measure whose uniform sequence converges)
 QUANTITIES = ("friction_dissipation", "reaction_right_x", "slip_area_fraction")
-SCORED = (*QUANTITIES, "clear_slip_area_fraction")
+SCORED = (*QUANTITIES, "clear_slip_area_fraction", "active_area_fraction")
 # the readings of the target for several quantities at once
 JOINT = {
     "jointly": QUANTITIES,
     "jointly_clear_slip": ("friction_dissipation", "reaction_right_x", "clear_slip_area_fraction"),
+    "jointly_active_area": ("friction_dissipation", "reaction_right_x", "active_area_fraction"),
 }
 TOLERANCE = 0.01
 
@@ -75,6 +79,8 @@ def jointly(uniform: list[dict], adaptive: list[dict], refs: dict[str, float]) -
     the adaptive one has at most a tenth of the unknowns and less (cumulative) wall time."""
 
     def first(rows: list[dict], *, cumulative: bool) -> dict | None:
+        if not all(q in row for q in refs for row in rows):  # a run from before the key
+            return None
         found = [first_within(rows, q, refs[q], cumulative=cumulative, stays=True) for q in refs]
         if any(f is None for f in found):
             return None
@@ -113,9 +119,12 @@ def score(uniform: dict, adaptive: list[dict], stop: str) -> dict:
             "reference_error_estimate": e["error_estimate"],
             "reference_last_change": e["last_change"],
         }
+        recorded = all(q in row for row in adaptive)
+        if not recorded:
+            entry["note"] = "not recorded by this run (it predates the quantity)"
         for stays in (False, True):
             u = first_within(levels, q, ref, cumulative=False, stays=stays)
-            a = first_within(adaptive, q, ref, cumulative=True, stays=stays)
+            a = first_within(adaptive, q, ref, cumulative=True, stays=stays) if recorded else None
             ok = (
                 u is not None
                 and a is not None

@@ -492,6 +492,13 @@ def level_record(sim: simulation.Simulation, *, indicator: str = DEFAULT_INDICAT
         "slip_area_points": s["slip_area_points"],
         "clear_slip_area_fraction": s["clear_slip_area_fraction"],
         "active_area_fraction": s["active_area_fraction"],
+        "active_area_by_delta": dict(
+            zip(
+                (str(d) for d in convergence.ACTIVE_AREA_DELTAS),
+                postprocess.active_area_fractions(model, deltas=convergence.ACTIVE_AREA_DELTAS),
+                strict=True,
+            )
+        ),
         "max_slip": s["max_slip"],
         "slip_band_width_mm": convergence.slip_band_width(model)["mean"],
         "newton_iterations": sum(s["newton_iterations"]),

@@ -42,6 +42,7 @@ CONVERGENCE_PICTURE = "convergence.png"
 RATIO = 2.0  # h is halved from one level to the next
 ORDER_AGREEMENT = 0.25  # the last two observed orders agree within 25 %: asymptotic
 SAFETY = 1.25  # Roache's factor of safety of the grid convergence index (three meshes or more)
+ACTIVE_AREA_DELTAS = (0.05, 0.1, 0.25, 0.5, 0.75, 0.9)  # the levels of active_area_by_delta
 BAND_SAMPLES = 4001  # points along x = L/2 at which the slip is evaluated for the band width
 
 # the figures of merit whose convergence is measured (keys of a level record)
@@ -253,6 +254,14 @@ def level_record(sim: simulation.Simulation) -> dict[str, Any]:
         "clear_slip_area_fraction": s["clear_slip_area_fraction"],
         "active_area_fraction": s["active_area_fraction"],
         "active_area_delta": s["active_area_delta"],
+        # the same area at other levels 1 − δ, to show how the choice of δ converges
+        "active_area_by_delta": dict(
+            zip(
+                (str(d) for d in ACTIVE_AREA_DELTAS),
+                postprocess.active_area_fractions(model, deltas=ACTIVE_AREA_DELTAS),
+                strict=True,
+            )
+        ),
         "max_slip": s["max_slip"],
         "slip_band_width_mm": band["mean"],
         "slip_band_mm": {k: v for k, v in band.items() if k != "mean"},

@@ -246,8 +246,17 @@ def active_area_fraction(model: TwoLayerModel, *, delta: float | None = None) ->
     (``active_area_fraction`` of summary.json, ``active_area_delta`` = δ, default
     :data:`ACTIVE_AREA_DELTA`).  It moves continuously with the front, not by rows of points."""
     delta = ACTIVE_AREA_DELTA if delta is None else delta
-    above, total = superlevel_area(model.W, recovered_traction_ratio(model), 1.0 - delta)
-    return above / total
+    return active_area_fractions(model, deltas=(delta,))[0]
+
+
+def active_area_fractions(model: TwoLayerModel, *, deltas) -> list[float]:
+    """:func:`active_area_fraction` for each δ of ``deltas``, from one recovery."""
+    ratio = recovered_traction_ratio(model)
+    out = []
+    for delta in deltas:
+        above, total = superlevel_area(model.W, ratio, 1.0 - delta)
+        out.append(above / total)
+    return out
 
 
 def friction_points(model: TwoLayerModel, *, shape: tuple[int, ...] = ()) -> fem.FunctionSpace:

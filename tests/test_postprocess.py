@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+import ufl
 from mpi4py import MPI
 
 from solver import config, postprocess, simulation
@@ -16,6 +17,7 @@ from solver import config, postprocess, simulation
 SMALL = {"plate.nx": 12, "plate.ny": 6, "material.theta": 30.0}
 # paper-slip with a tenth of its pressure: most of the small plate slides, some of it sticks
 SLIDING = {**SMALL, "contact.eta": 0.187}
+ONES = ufl.as_vector([1.0, 1.0])  # a scalar times ONES interpolates into the vector space W
 
 
 def _solve(case: str, overrides: dict) -> simulation.Simulation:
@@ -91,7 +93,6 @@ def test_reactions_are_the_residual_tested_with_a_unit_field(case: str) -> None:
     """One assembly of F gives every boundary's force: it equals ∫ F(u; w) with w = 1 on the
     boundary's dofs of one component (of both layers) and 0 elsewhere, and the forces of all
     boundaries balance (no body forces: the plate is in equilibrium)."""
-    import ufl
     from dolfinx import fem
 
     sim = _solve(case, SLIDING)
@@ -171,9 +172,7 @@ def test_active_area_same_on_all_ranks_as_serial() -> None:
     serial = simulation.run(cfg, comm=MPI.COMM_SELF, quiet=True).summary
     assert 0.0 < world["active_area_fraction"] < 1.0
     assert world["active_area_delta"] == postprocess.ACTIVE_AREA_DELTA
-    assert world["active_area_fraction"] == pytest.approx(
-        serial["active_area_fraction"], rel=1e-10
-    )
+    assert world["active_area_fraction"] == pytest.approx(serial["active_area_fraction"], rel=1e-10)
 
 
 def test_active_area_of_exact_friction_uses_the_vertex_multiplier() -> None:
@@ -186,17 +185,11 @@ def test_active_area_of_exact_friction_uses_the_vertex_multiplier() -> None:
     ratio = postprocess.recovered_traction_ratio(model)
     lam = postprocess.interpolate(model.W, model.friction_law.lam, "lam").x.array.reshape(-1, 2)
     mu_p = postprocess.interpolate(
-        model.W, model.params.mu * model.p_friction * ufl_ones(), "mu p"
+        model.W, model.params.mu * model.p_friction * ONES, "mu p"
     ).x.array.reshape(-1, 2)[:, 0]
     assert np.allclose(ratio, np.linalg.norm(lam, axis=1) / mu_p, rtol=1e-10, atol=1e-12)
-    active = postprocess.interpolate(model.W, model.sliding() * ufl_ones(), "a").x.array
+    active = postprocess.interpolate(model.W, model.sliding() * ONES, "a").x.array
     on = active.reshape(-1, 2)[:, 0] > 0.5
     tol = sim.cfg["solver"]["outer_tol"]  # λ is bounded by the pressure of the last solve
     assert np.any(on) and np.allclose(ratio[on], 1.0, rtol=0.0, atol=tol)
     assert 0.0 < sim.summary["active_area_fraction"] < 1.0
-
-
-def ufl_ones():
-    import ufl
-
-    return ufl.as_vector([1.0, 1.0])
