@@ -3,7 +3,8 @@
     ./warpweft shell python3 benchmarks/adaptivity.py [--uniform F] [--extend K
         [--grid-sequence G] [--uniform-out F]] [--indicator NAME ...] [--keep F]
         [--max-dofs N] [--no-adaptive] [--out F]
-    ./warpweft shell python3 benchmarks/adaptivity.py --rescore F [--uniform F] [--out F]
+    ./warpweft shell python3 benchmarks/adaptivity.py --rescore F [--uniform F]
+        [--add-keys F ...] [--out F]
 
 The uniform sequence is ``warpweft converge paper-slip --theta 30`` (34 × 19 to 272 × 152
 quadrilaterals), solved here unless ``--uniform`` names the convergence.json of such a run (or a
@@ -15,7 +16,9 @@ convergence.json.  The adaptive sequence is ``warpweft run paper-slip --theta 30
 (triangles, from 34 × 19) with each ``--indicator`` (default: dwr-front, dwr, then zz), up to
 ``--max-dofs`` unknowns; ``--keep`` keeps an earlier record's runs of the other indicators,
 scored against this uniform sequence.  ``--rescore`` scores an earlier record again from its
-levels, against the uniform levels of ``--uniform`` where given (no solves).
+levels, against the uniform levels of ``--uniform`` where given (no solves); ``--add-keys``
+adds to every level the keys it lacks from re-solves of the same meshes (a newer quantity),
+keeping the level's own values and wall times.
 
 The reference of each quantity is the Richardson value of the uniform sequence where it is
 asymptotic, else the finest uniform value (and the record says which).  For each quantity of
@@ -168,12 +171,32 @@ def target(record: dict) -> dict:
     return out
 
 
-def rescore(path: Path, *, uniform: dict | None = None) -> dict:
+def add_keys(levels: list[dict], source: list[dict], *, match: tuple[str, ...]) -> list[dict]:
+    """``levels`` with the keys they lack taken from the level of ``source`` that has the same
+    values of ``match`` (a re-solve that records a newer quantity); their own keys are kept."""
+    by_key = {tuple(row[k] for k in match): row for row in source}
+    out = []
+    for row in levels:
+        extra = by_key.get(tuple(row[k] for k in match), {})
+        out.append({**row, **{k: v for k, v in extra.items() if k not in row}})
+    return out
+
+
+def rescore(path: Path, *, uniform: dict | None = None, add_from: list[dict] | None = None) -> dict:
     """An earlier record of this script scored again from its levels (no solves): the uniform
     orders and Richardson values recomputed (from ``uniform``'s levels where given), and every
-    adaptive run scored against them."""
+    adaptive run scored against them.  ``add_from``: records of the same runs solved again;
+    every level gains the keys it lacks from their level of the same mesh (uniform: the same
+    nx × ny; adaptive: the same indicator, cells and unknowns)."""
     record = json.loads(path.read_text())
     levels = uniform["levels"] if uniform is not None else record["uniform"]
+    for other in add_from or []:
+        source = other["levels"] if "levels" in other else other["uniform"]
+        levels = add_keys(levels, source, match=("nx", "ny"))
+        for name, run in other.get("indicators", {}).items():
+            if name in record["indicators"]:
+                mine = record["indicators"][name]
+                mine["levels"] = add_keys(mine["levels"], run["levels"], match=("cells", "dofs"))
     ref = uniform_record(levels, name=record["case"])
     record["uniform"] = ref["levels"]
     record["uniform_observed_orders"] = ref["observed_orders"]
@@ -272,6 +295,12 @@ def main() -> int:
     ap.add_argument("--out", default=str(ROOT / "benchmarks" / "adaptivity.json"))
     ap.add_argument("--max-dofs", type=int, default=150_000, help="the adaptive run's limit")
     ap.add_argument(
+        "--add-keys",
+        nargs="+",
+        help="with --rescore: records (or convergence.json) of the same levels solved again, "
+        "whose levels give the keys the rescored levels lack (matched by mesh)",
+    )
+    ap.add_argument(
         "--rescore",
         help="an earlier record: score its levels again (no solves), against the uniform "
         "levels of --uniform where given",
@@ -282,7 +311,8 @@ def main() -> int:
         given = json.loads(Path(args.uniform).read_text()) if args.uniform else None
         if given is not None and "levels" not in given:
             given = {"levels": given["uniform"]}
-        record = rescore(Path(args.rescore), uniform=given)
+        add_from = [json.loads(Path(f).read_text()) for f in args.add_keys or []]
+        record = rescore(Path(args.rescore), uniform=given, add_from=add_from)
         if comm.rank == 0:
             Path(args.out).write_text(json.dumps(record, indent=2) + "\n")
             report(record)
