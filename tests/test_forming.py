@@ -35,6 +35,12 @@ def _owned(model) -> np.ndarray:
     return model.u.x.array[: im.size_local * model.V.dofmap.index_map_bs]
 
 
+def _layers(model) -> np.ndarray:
+    """The owned values of u¹ and u² on W, the same numbering whatever the model's layout."""
+    n = model.W.dofmap.index_map.size_local * model.W.dofmap.index_map_bs
+    return np.concatenate([model.layer_displacement(a, f"u{a}").x.array[:n] for a in (1, 2)])
+
+
 def _bias(**overrides):
     """The shipped bias-extension case on a coarse mesh (tests stay fast)."""
     base = {"plate.nx": 20, "plate.ny": 10}
@@ -64,8 +70,8 @@ def test_small_load_equals_linear_model(comm, theta):
         linear = simulation.run(cfg, comm=comm, plate=plate, quiet=True).model
         finite = forming.build_model(cfg.with_overrides({"forming.steps": 1}), plate=plate)
         _solve(finite)
-        diff = _norm(comm, _owned(finite) - _owned(linear))
-        differences.append((diff, _norm(comm, _owned(linear))))
+        diff = _norm(comm, _layers(finite) - _layers(linear))
+        differences.append((diff, _norm(comm, _layers(linear))))
     (e1, size1), (e2, size2) = differences
     assert e1 < 0.05 * size1  # the same solution to first order
     order = math.log2(e1 / e2)
