@@ -82,6 +82,8 @@ def jointly(uniform: list[dict], adaptive: list[dict], refs: dict[str, float]) -
     the adaptive one has at most a tenth of the unknowns and less (cumulative) wall time."""
 
     def first(rows: list[dict], *, cumulative: bool) -> dict | None:
+        if not cumulative:  # uniform meshes: those that record every quantity
+            rows = [row for row in rows if all(q in row for q in refs)]
         if not all(q in row for q in refs for row in rows):  # a run from before the key
             return None
         found = [first_within(rows, q, refs[q], cumulative=cumulative, stays=True) for q in refs]
@@ -125,8 +127,9 @@ def score(uniform: dict, adaptive: list[dict], stop: str) -> dict:
         recorded = all(q in row for row in adaptive)
         if not recorded:
             entry["note"] = "not recorded by this run (it predates the quantity)"
+        meshes = [row for row in levels if q in row]  # the uniform meshes that record q
         for stays in (False, True):
-            u = first_within(levels, q, ref, cumulative=False, stays=stays)
+            u = first_within(meshes, q, ref, cumulative=False, stays=stays)
             a = first_within(adaptive, q, ref, cumulative=True, stays=stays) if recorded else None
             ok = (
                 u is not None
@@ -237,7 +240,7 @@ def uniform_record(levels: list[dict], *, name: str) -> dict:
         "extrapolated": {},
     }
     for q in convergence.QUANTITIES:
-        values = [row[q] for row in levels]
+        values = [row[q] for row in levels if q in row]  # a mesh solved before q was recorded
         orders = convergence.observed_orders(values)
         record["observed_orders"][q] = orders
         record["observed_order"][q] = orders[-1] if orders else None
