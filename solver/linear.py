@@ -58,6 +58,10 @@ ITERATIVE_PETSC: dict[str, Any] = {
     "mg_levels_ksp_type": "chebyshev",
     "mg_levels_pc_type": "pbjacobi",
     "mg_levels_ksp_max_it": 2,
+    # Chebyshev estimates each level's largest eigenvalue with a few Krylov steps; CG (the
+    # operators are symmetric positive definite) keeps 3 work vectors where the default GMRES
+    # keeps one per step, about 14 vectors of the finest level (benchmarks/memory.md)
+    "mg_levels_esteig_ksp_type": "cg",
     "snes_ksp_ew": True,
     "snes_ksp_ew_rtol0": 0.1,
     "snes_ksp_ew_rtolmax": 0.1,
