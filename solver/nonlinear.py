@@ -219,6 +219,10 @@ def substitution_jacobian(model: TwoLayerModel) -> fem.Form:
     return fem.form(elastic + friction)
 
 
+# the cells of one piece of primal-dual Newton's λ update (PrimalDual.update)
+UPDATE_CHUNK = 2**16
+
+
 @dataclass
 class PrimalDual:
     """The friction force λ of primal–dual Newton, its update and the Jacobian that uses it."""
@@ -234,9 +238,20 @@ class PrimalDual:
 
     def update(self, *, first: bool) -> None:
         """λ ← P(λ linearised at the previous iterate, evaluated at the current one)."""
-        self.trial_lam.interpolate(self.first if first else self.linearised)
-        self.lam.interpolate(self.projected)
+        for cells in self._chunks():
+            self.trial_lam.interpolate(self.first if first else self.linearised, cells0=cells)
+            self.lam.interpolate(self.projected, cells0=cells)
         self.u_prev.x.array[:] = self.u.x.array
+
+    def _chunks(self) -> list[np.ndarray]:
+        """The cells (owned and ghost, as a whole-mesh interpolation takes them) in pieces of at
+        most UPDATE_CHUNK: an interpolation packs the expression's coefficients (u, u_prev, λ,
+        p) of all its cells and evaluates them at once, temporaries several times λ's size that
+        a whole-mesh update adds to the peak memory of the solve (benchmarks/memory.md); each
+        cell's values are the same either way."""
+        cell_map = self.lam.function_space.mesh.topology.index_map(2)
+        cells = np.arange(cell_map.size_local + cell_map.num_ghosts, dtype=np.int32)
+        return np.array_split(cells, max(1, -(-cells.size // UPDATE_CHUNK)))
 
 
 def primal_dual(model: TwoLayerModel) -> PrimalDual:
