@@ -230,17 +230,16 @@ class PrimalDual:
     u: fem.Function
     u_prev: fem.Function  # the iterate of the previous update
     lam: fem.Function  # λ, projected onto |λ| ≤ μp
-    trial_lam: fem.Function  # λ before the projection
-    first: fem.Expression
-    linearised: fem.Expression
-    projected: fem.Expression
+    first: fem.Expression  # P(λ) at the first iterate
+    linearised: fem.Expression  # P(λ linearised at the previous iterate)
     jacobian: fem.Form
 
     def update(self, *, first: bool) -> None:
         """λ ← P(λ linearised at the previous iterate, evaluated at the current one)."""
+        # in place: an interpolation evaluates all its cells before it writes, and λ's values
+        # belong to one cell each (quadrature points)
         for cells in self._chunks():
-            self.trial_lam.interpolate(self.first if first else self.linearised, cells0=cells)
-            self.lam.interpolate(self.projected, cells0=cells)
+            self.lam.interpolate(self.first if first else self.linearised, cells0=cells)
         self.u_prev.x.array[:] = self.u.x.array
 
     def _chunks(self) -> list[np.ndarray]:
@@ -262,7 +261,7 @@ def primal_dual(model: TwoLayerModel) -> PrimalDual:
         model.mesh.topology.cell_name(), value_shape=(2,), degree=QUADRATURE["quadrature_degree"]
     )
     L = fem.functionspace(model.mesh, qe)
-    lam, trial_lam = fem.Function(L, name="lambda"), fem.Function(L)
+    lam = fem.Function(L, name="lambda")
     u_prev = fem.Function(model.V)
     mu_p, eps = prm.mu * model.p_friction, prm.eps
     slip, prev = model.slip, model.split(u_prev)[0] - model.split(u_prev)[1]
@@ -272,9 +271,12 @@ def primal_dual(model: TwoLayerModel) -> PrimalDual:
     first = ufl.conditional(slides(slip), mu_p * slip / safe_norm(slip, eps), stick)
     tangent = dual_friction_tangent(slip - prev, prev, lam, mu_p=mu_p, eps=eps)
     linearised = ufl.conditional(slides(prev), mu_p * prev / safe_norm(prev, eps) + tangent, stick)
-    size = ufl.sqrt(ufl.dot(trial_lam, trial_lam))
-    shrunk = mu_p * trial_lam / ufl.max_value(size, 1e-300)
-    projected = ufl.conditional(ufl.gt(size, mu_p), shrunk, trial_lam)  # onto |λ| ≤ μp
+
+    def projected(trial):  # onto |λ| ≤ μp, in the same expression (no field for the trial λ)
+        size = ufl.sqrt(ufl.dot(trial, trial))
+        shrunk = mu_p * trial / ufl.max_value(size, 1e-300)
+        return ufl.conditional(ufl.gt(size, mu_p), shrunk, trial)
+
     points = L.element.interpolation_points()
     v, du = ufl.TestFunction(model.V), ufl.TrialFunction(model.V)
     dv, dd = model.split(v), model.split(du)
@@ -287,10 +289,8 @@ def primal_dual(model: TwoLayerModel) -> PrimalDual:
         u=model.u,
         u_prev=u_prev,
         lam=lam,
-        trial_lam=trial_lam,
-        first=fem.Expression(first, points),
-        linearised=fem.Expression(linearised, points),
-        projected=fem.Expression(projected, points),
+        first=fem.Expression(projected(first), points),
+        linearised=fem.Expression(projected(linearised), points),
         jacobian=fem.form(_elastic_hessian(model, v, du) + friction * model.dx),
     )
 
