@@ -191,17 +191,22 @@ class TwoLayerModel:
         vec = basix.ufl.element("Lagrange", cell, 1, shape=(self.kinematics.components,))
         p_elem = quadrature.pressure_element(cell)
         extra = [*law.extra_elements(vec), *self.coupling.extra_elements(p_elem)]
-        # the layout: blocked (one 4-component field, (u¹ₓ, u¹ᵧ, u²ₓ, u²ᵧ) per node) for the
-        # iterative linear solver, else the mixed space (u¹, u²[, λ][, p]); see solver/linear.py
+        # the layout: blocked (one 4-component field, (u¹ₓ, u¹ᵧ, u²ₓ, u²ᵧ) per node) wherever
+        # the unknowns are the two displacements alone, else the mixed space (u¹, u²[, λ][, p]);
+        # see solver/linear.py.  Either linear solver works on the blocked layout; its block
+        # size 4 makes the sparsity pattern and the insertion 16 times cheaper than the mixed
+        # space's scalar dofs.
         dofs = 2 * self.kinematics.components * mesh.topology.index_map(0).size_global
-        self.linear = linear.resolve(cfg["solver"]["linear"], dofs)
         self.blocked = (
-            self.linear == "iterative"
-            and self.BLOCKED_LAYOUT
+            self.BLOCKED_LAYOUT
             and self.potential
             and self.kinematics.components == 2
             and boundary_values is None
         )
+        choice = cfg["solver"]["linear"]
+        self.linear = linear.resolve(choice, dofs)
+        if choice == "auto" and not self.blocked:  # CG + GAMG needs the blocked layout
+            self.linear = "direct"
         if self.blocked:  # V: the unknowns
             self.V = fem.functionspace(mesh, basix.ufl.element("Lagrange", cell, 1, shape=(4,)))
         else:
@@ -412,6 +417,21 @@ class TwoLayerModel:
         """target ← φ in degrees, per cell (a function of Q)."""
         target.interpolate(self.shear_expr)
         target.x.scatter_forward()
+
+    def set_layers(self, u1: ufl.core.expr.Expr, u2: ufl.core.expr.Expr) -> None:
+        """u ← (u¹, u²) from two vector expressions on this mesh (Functions of W, another
+        model's ``u1``/``u2``, or constants), whatever the layout; the other fields of the mixed
+        space (λ, p) are left as they are."""
+        points = self.W.element.interpolation_points()
+        if self.blocked:  # (u¹ₓ, u¹ᵧ, u²ₓ, u²ᵧ) per node
+            both = ufl.as_vector([u1[0], u1[1], u2[0], u2[1]])
+            self.u.interpolate(fem.Expression(both, self.V.element.interpolation_points()))
+        else:
+            for i, value in enumerate((u1, u2)):
+                layer = fem.Function(self.W)
+                layer.interpolate(fem.Expression(ufl.as_vector(value), points))
+                self.u.sub(i).interpolate(layer)
+        self.u.x.scatter_forward()
 
     def layer_displacement(self, layer: int, name: str) -> fem.Function:
         """u¹ or u² as a Function of the vector P1/Q1 space W."""

@@ -92,7 +92,7 @@ def test_two_ranks_equal_one(indicator) -> None:
 
 
 @pytest.mark.serial_only
-@pytest.mark.parametrize("indicator", [None, "dwr", "dwr-front"])
+@pytest.mark.parametrize("indicator", [None, "zz", "dwr"])  # None: the default, dwr-front
 def test_adapt_command(tmp_path, indicator) -> None:
     out = tmp_path / "adapt"
     choice = () if indicator is None else ("--adapt-indicator", indicator)
@@ -115,11 +115,11 @@ def test_adapt_command(tmp_path, indicator) -> None:
     summary = json.loads((out / "summary.json").read_text())
     block = summary["adaptivity"]
     assert {"levels", "converged"} <= set(block) and len(block["levels"]) >= 2
-    assert block["indicator"] == (indicator or "zz")
+    assert block["indicator"] == (indicator or "dwr-front")
     for row in block["levels"]:
-        if indicator is not None:
+        if indicator != "zz":
             assert row["estimate_dissipation"] > 0.0
-        if indicator == "dwr-front":  # no front where nothing slides (8 x 4 may stick)
+        if indicator is None:  # dwr-front; no front where nothing slides (8 x 4 may stick)
             assert row["estimate_slip_area"] >= 0.0
             assert (row["estimate_slip_area"] > 0.0) == (row["slip_area_fraction"] > 0.0)
     assert (out / adaptivity.ADAPTED_MESH_PICTURE).stat().st_size > 10_000
@@ -223,13 +223,12 @@ def test_dwr_estimate_points_at_the_finer_mesh(solved, finer) -> None:
     assert abs(coarse + signed - fine) < 0.6 * abs(coarse - fine), (coarse, signed, fine)
 
 
-def test_dwr_same_on_the_blocked_layout(solved) -> None:
-    """The iterative linear solver's blocked layout (u¹ₓ, u¹ᵧ, u²ₓ, u²ᵧ per node) gives the
-    indicator of the mixed space, to the linear solver's tolerance."""
+def test_dwr_same_with_the_iterative_solver(solved) -> None:
+    """CG + GAMG gives the indicator of the direct solver, to the linear solver's tolerance."""
     from solver import simulation
 
     blocked = simulation.run(solved.cfg.with_overrides({"solver.linear": "iterative"}), quiet=True)
-    assert blocked.model.blocked and not solved.model.blocked
+    assert (blocked.model.linear, solved.model.linear) == ("iterative", "direct")
     comm = solved.model.mesh.comm
     nq = solved.model.Q.dofmap.index_map.size_local
     results = []
