@@ -23,7 +23,7 @@ REQUIRED = ("clamped", "loaded")
 # against 167 MiB for the libraries alone, 15 kB per cell; 20 kB allows for the N log N fill.
 BYTES_PER_CELL = 2.0e4
 # With CG + GAMG (solver.linear = "iterative") the factors' fill is gone: the matrix, the
-# multigrid hierarchy and the Krylov vectors grow linearly, about 1.35 kB per unknown (4 per
+# multigrid hierarchy and the Krylov vectors grow linearly, about 1.3 kB per unknown (4 per
 # cell) in the peak resident set of benchmarks/memory.md; 6 kB per cell (1.5 kB per unknown)
 # allows for the libraries and the spread between runs, and still admits the 16.5M unknowns of
 # 2720 x 1520 on a 24 GB machine (the 8 kB of before refused them).
