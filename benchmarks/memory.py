@@ -79,6 +79,14 @@ def heap_in_use() -> float | None:
     return (info.uordblks + info.hblkhd) / MIB
 
 
+def heap_free() -> float | None:
+    """The free bytes malloc keeps in its arenas for reuse (mallinfo2's fordblks), in MiB: the
+    part of the resident set that is neither live data nor code (when its pages were touched)."""
+    if LIBC is None:
+        return None
+    return LIBC.mallinfo2().fordblks / MIB
+
+
 def _reset_peak() -> bool:
     try:
         with open("/proc/self/clear_refs", "w") as f:
@@ -100,13 +108,14 @@ class Stages:
 
     def mark(self, label: str) -> None:
         rss, hwm = _status()
-        heap = heap_in_use()
+        heap, free = heap_in_use(), heap_free()
         self.rows.append(
             {
                 "stage": self.label,
                 "peak_mb": round(hwm, 1),
                 "end_mb": round(rss, 1),
                 "heap_mb": None if heap is None else round(heap, 1),
+                "free_mb": None if free is None else round(free, 1),
                 "t_s": round(time.perf_counter() - self.t0, 2),
             }
         )
@@ -350,12 +359,14 @@ def main(argv: list[str] | None = None) -> int:
         "stages": stages.rows,
         "solvers": inventories,
     }
-    print(f"{'stage':<58} {'peak MB':>9} {'end MB':>9} {'heap MB':>9} {'t s':>8}")
+    print(f"{'stage':<58} {'peak MB':>9} {'end MB':>9} {'heap MB':>9} {'free MB':>9} {'t s':>8}")
+    nan = float("nan")
     for row in stages.rows:
-        heap = row["heap_mb"] if row["heap_mb"] is not None else float("nan")
+        heap = row["heap_mb"] if row["heap_mb"] is not None else nan
+        free = row["free_mb"] if row["free_mb"] is not None else nan
         print(
             f"{row['stage']:<58} {row['peak_mb']:9.1f} {row['end_mb']:9.1f} {heap:9.1f} "
-            f"{row['t_s']:8.1f}"
+            f"{free:9.1f} {row['t_s']:8.1f}"
         )
     for inv in inventories:
         print(f"solver of {inv['level']} ({inv['dofs']} unknowns), RSS {inv['rss_mb']} MB:")
