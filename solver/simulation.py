@@ -229,15 +229,17 @@ def run(
 
 
 class _OptionCheck:
-    """Refuses PETSc options that no rank used, once, after the first solve (then PETSc has read
-    every option it will read)."""
+    """Refuses PETSc options that no rank used, once, after the first solve that took a Newton
+    step (then PETSc has read every option it will read; a start that already converges never
+    sets the linear solver up, so its options cannot be judged)."""
 
     def __init__(self, newton: NewtonSolver, options: dict[str, Any], comm: MPI.Comm) -> None:
         self.newton, self.options, self.comm = newton, options, comm
         self.checked = False
 
     def __call__(self) -> None:
-        if not self.checked:
+        stepped = self.comm.allreduce(self.newton.linear_iterations, op=MPI.MAX) > 0
+        if not self.checked and stepped:
             self.checked = True
             unused = unused_petsc_options(self.newton.prefix, self.options) or []
             unused = [k for k in unused if all(k in u for u in self.comm.allgather(unused))]

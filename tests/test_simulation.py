@@ -455,3 +455,29 @@ def test_version() -> None:
         "python": platform.python_version(),
         "pyvista": pyvista.__version__,
     }
+
+
+def test_options_are_judged_only_after_a_linear_solve(comm: MPI.Comm) -> None:
+    """A start that already converges never sets the linear solver up (nested iteration's
+    coarse levels can start converged): its options are not judged then; after a solve that
+    ran the linear solver, an option nobody read is refused."""
+    from types import SimpleNamespace
+
+    from petsc4py import PETSc
+
+    from solver import simulation
+    from solver.config import InputError
+
+    prefix, options = "wwoptioncheck_", {"mat_mumps_icntl_14": "40"}
+    db = PETSc.Options()
+    db[prefix + "mat_mumps_icntl_14"] = "40"  # set, never read: nothing factorised
+    try:
+        newton = SimpleNamespace(prefix=prefix, linear_iterations=0)
+        check = simulation._OptionCheck(newton, options, comm)
+        check()  # no linear solve yet: not judged
+        assert not check.checked
+        newton.linear_iterations = 1
+        with pytest.raises(InputError, match="never used"):
+            check()
+    finally:
+        db.delValue(prefix + "mat_mumps_icntl_14")
