@@ -142,13 +142,19 @@ def recovered_traction(model: TwoLayerModel) -> fem.Function:
     Where the discrete traction oscillates from one row of points to the next (the stick zone
     beside a stick/slip front) the average cancels the oscillation; where it is smooth it
     reproduces it to O(h²).  For exact friction (vertex rule) σ*_T is −λ at the vertices."""
+    return _lumped_projection(model, model.coulomb_traction(), "sigma_T recovered [MPa]")
+
+
+def _lumped_projection(model: TwoLayerModel, field: ufl.core.expr.Expr, name: str) -> fem.Function:
+    """The vector ``field`` averaged onto the vertices (W): ∫ field φ_i / ∫ φ_i over the
+    friction's quadrature."""
     w = ufl.TestFunction(model.W)
     dxf = model.dx_friction
-    rhs = fem.assemble_vector(fem.form(ufl.dot(model.coulomb_traction(), w) * dxf))
+    rhs = fem.assemble_vector(fem.form(ufl.dot(field, w) * dxf))
     mass = fem.assemble_vector(fem.form(ufl.dot(ufl.as_vector([1.0, 1.0]), w) * dxf))
     for vec in (rhs, mass):
         vec.scatter_reverse(la.InsertMode.add)
-    out = fem.Function(model.W, name="sigma_T recovered [MPa]")
+    out = fem.Function(model.W, name=name)
     n = model.W.dofmap.index_map.size_local * model.W.dofmap.index_map_bs
     out.x.array[:n] = rhs.array[:n] / mass.array[:n]
     out.x.scatter_forward()
@@ -159,18 +165,8 @@ def recovered_bound(model: TwoLayerModel) -> fem.Function:
     """(μp)*: the Coulomb bound μ p averaged onto the vertices by the same lumped L² projection
     as :func:`recovered_traction` (over the friction's quadrature, with the pressure the friction
     term uses), in both components of the vector P1 space W."""
-    w = ufl.TestFunction(model.W)
-    dxf = model.dx_friction
     bound = model.params.mu * model.p_friction
-    rhs = fem.assemble_vector(fem.form(ufl.dot(ufl.as_vector([bound, bound]), w) * dxf))
-    mass = fem.assemble_vector(fem.form(ufl.dot(ufl.as_vector([1.0, 1.0]), w) * dxf))
-    for vec in (rhs, mass):
-        vec.scatter_reverse(la.InsertMode.add)
-    out = fem.Function(model.W, name="mu p recovered [MPa]")
-    n = model.W.dofmap.index_map.size_local * model.W.dofmap.index_map_bs
-    out.x.array[:n] = rhs.array[:n] / mass.array[:n]
-    out.x.scatter_forward()
-    return out
+    return _lumped_projection(model, ufl.as_vector([bound, bound]), "mu p recovered [MPa]")
 
 
 def recovered_traction_ratio(model: TwoLayerModel) -> np.ndarray:
