@@ -191,5 +191,7 @@ def test_active_area_of_exact_friction_uses_the_vertex_multiplier() -> None:
     active = postprocess.interpolate(model.W, model.sliding() * ONES, "a").x.array
     on = active.reshape(-1, 2)[:, 0] > 0.5
     tol = sim.cfg["solver"]["outer_tol"]  # λ is bounded by the pressure of the last solve
-    assert np.any(on) and np.allclose(ratio[on], 1.0, rtol=0.0, atol=tol)
+    comm = model.mesh.comm
+    assert comm.allreduce(bool(np.any(on)), op=MPI.LOR)  # an active set on some rank
+    assert np.allclose(ratio[on], 1.0, rtol=0.0, atol=tol)
     assert 0.0 < sim.summary["active_area_fraction"] < 1.0

@@ -25,8 +25,12 @@ def shared(tmp_path: Path, comm: MPI.Comm) -> Path:
 
 
 def _listing(folder: Path, comm: MPI.Comm) -> list[str]:
+    """The folder's names as every rank sees them once all are here, before any goes on (a
+    rank that ran ahead would change the folder under a slower one's listing)."""
     comm.barrier()
-    return sorted(os.listdir(folder)) if folder.exists() else []
+    names = sorted(os.listdir(folder)) if folder.exists() else []
+    comm.barrier()
+    return names
 
 
 def _field(comm: MPI.Comm) -> tuple[fem.Function, mesh.Mesh]:
