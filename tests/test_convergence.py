@@ -127,14 +127,19 @@ def test_shear_lag_orders() -> None:
 # --- a slip measure that converges ------------------------------------------------------------
 
 
+def _summaries(base, meshes) -> list[dict]:
+    """The summaries of ``base`` solved on each (nx, ny) of ``meshes``."""
+    return [
+        simulation.run(base.with_overrides({"plate.nx": nx, "plate.ny": ny}), quiet=True).summary
+        for nx, ny in meshes
+    ]
+
+
 def test_clear_slip_area_converges_faster_than_the_eps_count() -> None:
     """paper-slip at η = 0.5 MPa (a band of about 50 mm, resolved by the third mesh): the area
     where |ū| ≥ 10ε settles at order > 1.5, while the count of |ū| ≥ ε still moves by more."""
     base = config.load("paper-slip").with_overrides({"contact.eta": 0.5})
-    rows = []
-    for nx, ny in ((9, 5), (18, 10), (36, 20)):
-        sim = simulation.run(base.with_overrides({"plate.nx": nx, "plate.ny": ny}), quiet=True)
-        rows.append(sim.summary)
+    rows = _summaries(base, ((9, 5), (18, 10), (36, 20)))
     clear = [r["clear_slip_area_fraction"] for r in rows]
     eps_count = [r["slip_area_fraction"] for r in rows]
     (order,) = convergence.observed_orders(clear)
@@ -150,10 +155,7 @@ def test_active_area_converges_under_refinement() -> None:
     monotonically and by at least 2.5 times less per halving (order > 1.3), while the count of
     |ū| ≥ ε at the Gauss points still moves by more than twice as much as it does."""
     base = config.load("paper-slip").with_overrides({"material.theta": 30.0})
-    rows = []
-    for nx, ny in ((34, 19), (68, 38), (136, 76)):
-        sim = simulation.run(base.with_overrides({"plate.nx": nx, "plate.ny": ny}), quiet=True)
-        rows.append(sim.summary)
+    rows = _summaries(base, ((34, 19), (68, 38), (136, 76)))
     active = [r["active_area_fraction"] for r in rows]
     eps_count = [r["slip_area_fraction"] for r in rows]
     (order,) = convergence.observed_orders(active)
