@@ -230,9 +230,10 @@ def test_dwr_same_with_the_iterative_solver(solved) -> None:
     blocked = simulation.run(solved.cfg.with_overrides({"solver.linear": "iterative"}), quiet=True)
     assert (blocked.model.linear, solved.model.linear) == ("iterative", "direct")
     comm = solved.model.mesh.comm
-    nq = solved.model.Q.dofmap.index_map.size_local
     results = []
     for sim in (solved, blocked):
+        # each run has its own mesh, and the partitioner may split it differently
+        nq = sim.model.Q.dofmap.index_map.size_local
         cells, _, signed = adaptivity.dual_weighted_residual(sim.model)
         results.append((signed, comm.allreduce(float(cells.x.array[:nq].sum()), op=MPI.SUM)))
     assert results[1] == pytest.approx(results[0], rel=1e-6)
