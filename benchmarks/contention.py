@@ -29,17 +29,15 @@ PARTS = ("solve_s", "assembly_s", "factorisation_s", "numeric_s", "analysis_s", 
 
 
 def _parts(record: dict[str, Any]) -> dict[str, float]:
-    """The solve's parts; the factorisation split into MUMPS's numeric factorisation and the
-    rest of PCSetUp, its analysis (the ordering, done on one rank in this MUMPS build)."""
+    """The solve's parts; on the direct path the factorisation split into MUMPS's numeric
+    factorisation and the rest of PCSetUp, its analysis (the ordering, done on one rank in this
+    MUMPS build).  On the iterative path PCSetUp is GAMG's setup, not split."""
     if "error" in record:
         raise RuntimeError(f"{record['run']}: {record['error']}")
-    numeric = max(r["MatCholFctrNum"]["time"] for r in record["per_rank"])  # Cholesky
-    parts = {k: record[k] for k in PARTS[:3]}
-    parts.update(
-        numeric_s=numeric,
-        analysis_s=record["factorisation_s"] - numeric,
-        linear_solve_s=record["linear_solve_s"],
-    )
+    parts = {k: record[k] for k in (*PARTS[:3], "linear_solve_s")}
+    numeric = max(r.get("MatCholFctrNum", {}).get("time", 0.0) for r in record["per_rank"])
+    if numeric > 0.0:  # Cholesky of the whole system, not of a coarse grid
+        parts.update(numeric_s=numeric, analysis_s=record["factorisation_s"] - numeric)
     return parts
 
 
@@ -52,7 +50,7 @@ def measure(run: str, nx: int, ny: int, *, timeout: float) -> dict[str, Any]:
             _parts(r) for r in pool.map(lambda _: bench.run_child(spec, 1, timeout), (0, 1))
         ]
     two_ranks = _parts(bench.run_child(spec, 2, timeout))
-    mean = {k: sum(t[k] for t in together) / 2 for k in PARTS}
+    mean = {k: sum(t[k] for t in together) / 2 for k in alone}
     return {
         "run": run,
         "nx": nx,
@@ -61,8 +59,8 @@ def measure(run: str, nx: int, ny: int, *, timeout: float) -> dict[str, Any]:
         "together": together,
         "two_ranks": two_ranks,
         # what 2 ranks could gain on this machine if the parallel algorithm lost nothing
-        "ceiling": {k: 2 * alone[k] / mean[k] for k in PARTS if mean[k] > 0},
-        "speed_up_two_ranks": {k: alone[k] / two_ranks[k] for k in PARTS if two_ranks[k] > 0},
+        "ceiling": {k: 2 * alone[k] / mean[k] for k in alone if mean[k] > 0},
+        "speed_up_two_ranks": {k: alone[k] / two_ranks[k] for k in alone if two_ranks[k] > 0},
     }
 
 
