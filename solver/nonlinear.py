@@ -32,10 +32,14 @@ DEFAULT_PETSC: dict[str, Any] = {
 }
 
 _REASONS = {v: k for k, v in vars(PETSc.SNES.ConvergedReason).items() if isinstance(v, int)}
+_KSP_REASONS = {v: k for k, v in vars(PETSc.KSP.ConvergedReason).items() if isinstance(v, int)}
+_PC_FAILURES = {v: k for k, v in vars(PETSc.PC.FailedReason).items() if isinstance(v, int)}
 # Newton stopped by its line search with |F| under NewtonSolver.roundoff_floor
 CONVERGED_ROUNDOFF = 100
 _REASONS[CONVERGED_ROUNDOFF] = "CONVERGED_ROUNDOFF"
 _prefixes = itertools.count()
+# new factorisations with a doubled MUMPS workspace margin, after it ran out (see NewtonSolver)
+WORKSPACE_RETRIES = 3
 
 
 class ConvergenceError(RuntimeError):
@@ -48,8 +52,15 @@ class ConvergenceError(RuntimeError):
 
 def failure(newton: NewtonSolver, its: int, reason: int, fnorm: float) -> str:
     """How a Newton solve that did not converge ended, in words that are true: after a NaN or
-    an infinity PETSc reports the last finite |F|, which is then said to be the last finite."""
+    an infinity PETSc reports the last finite |F|, which is then said to be the last finite;
+    a linear solve that failed first (a factorisation, say) is named as the cause."""
     name = reason_name(reason)
+    linear = newton.linear_failure()
+    if linear is not None:
+        return (
+            f"{name} after {its} iterations, because the linear solve failed: {linear} "
+            f"(the last finite |F| was {fnorm:.3e}, atol {newton.atol:.3e})"
+        )
     if reason == PETSc.SNES.ConvergedReason.DIVERGED_FNORM_NAN:
         return (
             f"{name} after {its} iterations: |F| became NaN or infinite (the last finite |F| "
@@ -106,6 +117,7 @@ class NewtonSolver:
         self.atol: float | None = None
         self.assemble_time = 0.0
         self.linear_iterations = 0  # Krylov iterations of all solves
+        self.workspace_retries = 0  # solves repeated after MUMPS ran out of workspace
 
     # PETSc callbacks -------------------------------------------------------------------------
 
@@ -167,16 +179,66 @@ class NewtonSolver:
             # Absolute tolerance scaled by the load: |F(u₀)| with u₀ the lifted boundary values.
             # A relative one would chase round-off after a warm start, where |F(u₀)| is tiny.
             self.set_atol(max(self.atol_factor * self.residual_norm(), 1e-300))
-        self.u.x.petsc_vec.copy(self.x)
-        self.snes.solve(None, self.x)
-        self.linear_iterations += self.snes.getLinearSolveIterations()
-        self.x.copy(self.u.x.petsc_vec)
-        self.u.x.scatter_forward()
+        start = self._state()
+        for _ in range(WORKSPACE_RETRIES + 1):
+            self.u.x.petsc_vec.copy(self.x)
+            self.snes.solve(None, self.x)
+            self.linear_iterations += self.snes.getLinearSolveIterations()
+            self.x.copy(self.u.x.petsc_vec)
+            self.u.x.scatter_forward()
+            if self.snes.getConvergedReason() > 0 or not self._grow_mumps_workspace():
+                break
+            self._restore(start)  # and Newton again, from where it started
         reason, fnorm = self.snes.getConvergedReason(), self.snes.getFunctionNorm()
         stalled = reason == PETSc.SNES.ConvergedReason.DIVERGED_LINE_SEARCH
         if stalled and fnorm <= self.roundoff_floor():
             reason = CONVERGED_ROUNDOFF  # no descent left: the residual is round-off
         return self.snes.getIterationNumber(), reason, fnorm
+
+    def linear_failure(self) -> str | None:
+        """Why the last linear solve failed, or None if it did not: the KSP's reason, the
+        preconditioner's, and for a MUMPS factorisation its error code INFOG(1) with INFOG(2)
+        (-9 and -8: too little workspace, cured by a larger ``mat_mumps_icntl_14``)."""
+        ksp = self.snes.getKSP()
+        reason = ksp.getConvergedReason()
+        if reason >= 0:
+            return None
+        words = _KSP_REASONS.get(reason, str(reason))
+        pc = ksp.getPC()
+        pc_reason = pc.getFailedReason()
+        if pc_reason != PETSc.PC.FailedReason.NOERROR:
+            words += f", {_PC_FAILURES.get(pc_reason, str(pc_reason))}"
+        if pc.getType() in ("lu", "cholesky") and pc.getFactorSolverType() == "mumps":
+            factor = pc.getFactorMatrix()
+            infog = factor.getMumpsInfog(1), factor.getMumpsInfog(2)
+            if infog[0] != 0:
+                words += f", MUMPS INFOG(1) = {infog[0]}, INFOG(2) = {infog[1]}"
+        return words
+
+    def _grow_mumps_workspace(self) -> bool:
+        """After a MUMPS factorisation that ran out of workspace (INFOG(1) = -8 or -9, which
+        MUMPS's dynamic scheduling on several ranks can cause at random), whether its workspace
+        margin ICNTL(14) has been doubled for a new factorisation.  PETSc does not factorise
+        again with a factor that failed, so the preconditioner is reset (analysis included)."""
+        pc = self.snes.getKSP().getPC()
+        if pc.getType() not in ("lu", "cholesky") or pc.getFactorSolverType() != "mumps":
+            return False
+        factor = pc.getFactorMatrix()
+        if factor.getMumpsInfog(1) not in (-8, -9):
+            return False
+        margin = 2 * max(factor.getMumpsIcntl(14), 10)
+        PETSc.Options()[f"{self.prefix}mat_mumps_icntl_14"] = margin
+        self.options["mat_mumps_icntl_14"] = margin  # so that destroy() clears it
+        pc.reset()
+        self.workspace_retries += 1
+        return True
+
+    def _state(self) -> list[Any]:
+        """Copies of what a Newton solve changes: u, and the subclasses' own iterates."""
+        return [self.u.x.array.copy()]
+
+    def _restore(self, state: list[Any]) -> None:
+        self.u.x.array[:] = state[0]
 
     def set_atol(self, atol: float) -> None:
         """Newton's absolute tolerance on |F|, for this and the later solves (the other SNES
@@ -404,6 +466,15 @@ class PrimalDualNewtonSolver(NewtonSolver):
         self._new_solve = True
         return super().solve()
 
+    def _state(self) -> list[Any]:
+        pd = self.pd
+        return [*super()._state(), pd.lam.x.array.copy(), pd.u_prev.x.array.copy(), self._first]
+
+    def _restore(self, state: list[Any]) -> None:
+        super()._restore(state)
+        self.pd.lam.x.array[:], self.pd.u_prev.x.array[:], self._first = state[1:]
+        self._new_solve = True
+
 
 def progress_monitor(
     newton: NewtonSolver,
@@ -499,7 +570,9 @@ def outer_loop(
     model.lift_boundary_values()
     for k in range(1, max_outer + 1):
         t0 = time.perf_counter()
+        retries = newton.workspace_retries
         its, reason, fnorm = newton.solve()
+        retries = newton.workspace_retries - retries
         step = {
             "outer": k,
             "newton_iterations": its,
@@ -508,6 +581,9 @@ def outer_loop(
             "linear_iterations": newton.snes.getLinearSolveIterations(),
             "time_s": time.perf_counter() - t0,
         }
+        if retries:
+            step["workspace_retries"] = retries
+            log(f"outer {k:2d}: MUMPS ran out of workspace; factorised again with more")
         if reason <= 0:
             result.history.append(step)
             raise ConvergenceError(

@@ -220,3 +220,30 @@ def test_set_atol_and_the_solver_table():
             outer_loop(model, newton, cfg["solver"], max_outer=1, log=lambda _: None)
     finally:
         newton.destroy()
+
+
+@pytest.mark.parametrize("inner", ["primal-dual", "newton"])
+def test_mumps_out_of_workspace_is_factorised_again(inner):
+    """A MUMPS factorisation that runs out of workspace (INFOG(1) = -9, here forced by a negative
+    margin ICNTL(14)) is done again with a larger margin, and Newton then gives the answer of a
+    run that never failed, from the same start."""
+    cfg = config.load("paper-slip").with_overrides({**SMALL, "solver.inner": inner})
+    ref = simulation.run(cfg, quiet=True)
+    short = simulation.run(cfg, quiet=True, petsc_options={"mat_mumps_icntl_14": -50})
+    retries = [step.get("workspace_retries", 0) for step in short.result.history]
+    assert retries[0] == 1 and sum(retries) == 1
+    assert short.result.newton_iterations == ref.result.newton_iterations
+    assert short.summary["reaction_right"]["x"] == pytest.approx(
+        ref.summary["reaction_right"]["x"], rel=1e-12
+    )
+
+
+def test_failed_factorisation_is_named():
+    """A factorisation that fails for want of memory that a larger margin cannot give (here a
+    cap on MUMPS's memory, ICNTL(23)) is named in the error, with MUMPS's code, rather than the
+    NaN residual that follows it."""
+    overrides = {"plate.nx": 68, "plate.ny": 38, "solver.inner": "newton"}
+    cfg = config.load("paper-slip").with_overrides(overrides)
+    named = r"linear solve failed: .*INFOG\(1\) = -19"
+    with pytest.raises(nonlinear.ConvergenceError, match=named):
+        simulation.run(cfg, quiet=True, petsc_options={"mat_mumps_icntl_23": 1})
