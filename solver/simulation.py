@@ -162,6 +162,7 @@ def run(
     out=None,
     initial: Callable[[Any], None] | None = None,
     restart: str | Path | None = None,
+    summarise: bool = True,
 ) -> Simulation:
     """Solve ``cfg``, static or stepped; raises :class:`ConvergenceError` (with the history)
     when it fails, and :class:`InputError` (one line) for an option this kind of run cannot
@@ -175,7 +176,9 @@ def run(
     run writes besides the fields: a stepped run's time series and figures, and after each
     step its restart state; ``restart`` continues a forming run from the checkpoint in that
     folder.  ``initial(model)``, for a static run, sets the initial guess (u, p) before the
-    solve (adaptivity carries a coarser solution so)."""
+    solve (adaptivity carries a coarser solution so).  ``summarise=False`` leaves the figures
+    of :func:`postprocess.summarise` out of a static run's summary (the counts and times stay):
+    nested iteration's coarse solves are only starting points."""
     what = kind(cfg)
     sequencing.check(cfg)  # nested iteration: refused here for what it cannot serve
     model_options = dict(model_options or {})
@@ -202,6 +205,7 @@ def run(
             plate=plate,
             model_options=model_options,
             initial=initial,
+            summarise=summarise,
         )
     else:
         t0 = time.perf_counter()
@@ -266,6 +270,7 @@ def _run_static(
     plate,
     model_options,
     initial,
+    summarise: bool,
 ) -> Simulation:
     coarse: list[dict[str, Any]] = []
     t_coarse = time.perf_counter()
@@ -275,7 +280,12 @@ def _run_static(
             what = ", ".join(given) or "initial"
             raise InputError(f"solver.grid_sequence: nested iteration makes its own mesh ({what})")
         solve = functools.partial(
-            run, comm=comm, petsc_options=petsc_options, quiet=True, model_options=model_options
+            run,
+            comm=comm,
+            petsc_options=petsc_options,
+            quiet=True,
+            model_options=model_options,
+            summarise=False,
         )
         initial, coarse = sequencing.initial_guess(cfg, solve=solve, log=log)
     coarse_s = comm.allreduce(time.perf_counter() - t_coarse, op=MPI.MAX)
@@ -296,7 +306,12 @@ def _run_static(
         # values: the same answer, not a tighter one chasing the small residual of a good guess.
         model.lift_boundary_values()
         newton.set_atol(max(cfg["solver"]["atol_factor"] * newton.residual_norm(), 1e-300))
+        t_carry = time.perf_counter()
         initial(model)
+        if coarse:  # carrying the coarse solution here is nested iteration's work, not setup
+            carry_s = comm.allreduce(time.perf_counter() - t_carry, op=MPI.MAX)
+            coarse_s += carry_s
+            t0 += carry_s
     if not quiet:
         progress_monitor(newton, model, log)
     comm.Barrier()
@@ -361,7 +376,7 @@ def _run_static(
             "used": "coupled" if model.coupled else "outer",
             **({"coupled_failure": fallback} if fallback else {}),
         },
-        **postprocess.summarise(model),
+        **(postprocess.summarise(model) if summarise else {}),
         "history": result.history,
         "parameters": cfg.data,
         "wall_time_s": comm.allreduce(time.perf_counter() - t0, op=MPI.MAX),

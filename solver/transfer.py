@@ -21,15 +21,20 @@ from .model import TwoLayerModel
 PADDING = 1e-10  # the tolerance of the point location, relative to the cell size
 
 
-def _onto(space: fem.FunctionSpace, source: fem.Function) -> fem.Function:
-    """source, a Function on another mesh, interpolated into ``space``."""
+def _interpolator(space: fem.FunctionSpace, source_space: fem.FunctionSpace):
+    """``onto(source)``: a Function of ``source_space`` (on another mesh) interpolated into
+    ``space``.  The point location, most of the cost, is done once for every source."""
     mesh = space.mesh
     cells = np.arange(mesh.topology.index_map(mesh.topology.dim).size_local, dtype=np.int32)
-    data = fem.create_interpolation_data(space, source.function_space, cells, padding=PADDING)
-    target = fem.Function(space)
-    target.interpolate_nonmatching(source, cells, data)
-    target.x.scatter_forward()
-    return target
+    data = fem.create_interpolation_data(space, source_space, cells, padding=PADDING)
+
+    def onto(source: fem.Function, target: fem.Function | None = None) -> fem.Function:
+        target = fem.Function(space) if target is None else target
+        target.interpolate_nonmatching(source, cells, data)
+        target.x.scatter_forward()
+        return target
+
+    return onto
 
 
 def _extra_fields(model: TwoLayerModel) -> list[fem.Function]:
@@ -41,16 +46,25 @@ def _extra_fields(model: TwoLayerModel) -> list[fem.Function]:
 
 def carry_state(old: TwoLayerModel) -> Callable[[TwoLayerModel], None]:
     """``initial(model)``: sets the model's (u, p) from ``old``'s solution on another mesh."""
-    layers = [old.layer_displacement(a, f"u{a}") for a in (1, 2)]
+    # both blocked (the 4-component field of the same element): u in one interpolation
+    whole = old.u if old.blocked else None
+    layers = [] if old.blocked else [old.layer_displacement(a, f"u{a}") for a in (1, 2)]
     extra = _extra_fields(old)
 
     def initial(model: TwoLayerModel) -> None:
-        model.set_layers(*(_onto(model.W, layer) for layer in layers))
+        same = whole is not None and model.V.ufl_element() == whole.function_space.ufl_element()
+        if same and model.blocked:
+            _interpolator(model.V, whole.function_space)(whole, model.u)
+        else:
+            sources = layers or [old.layer_displacement(a, f"u{a}") for a in (1, 2)]
+            onto = _interpolator(model.W, sources[0].function_space)
+            model.set_layers(*(onto(layer) for layer in sources))
         if not model.blocked:
             mine = _extra_fields(model)
             if len(mine) == len(extra):
                 for i, (source, like) in enumerate(zip(extra, mine, strict=True), start=2):
-                    model.u.sub(i).interpolate(_onto(like.function_space, source))
+                    onto = _interpolator(like.function_space, source.function_space)
+                    model.u.sub(i).interpolate(onto(source))
         model.u.x.scatter_forward()
         model.update_pressure(model.p)
 
