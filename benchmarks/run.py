@@ -11,9 +11,13 @@ each rank is that run's):
 - ``floor-it``, ``paper-it``, ``slip-it``: the same with ``solver.linear = "iterative"`` (CG +
   GAMG on the blocked layout, solver/linear.py).
 
+``slip-gs``, ``paper-gs`` and their ``-it`` twins solve with nested iteration from about the
+paper's 34 × 19 mesh (solver/sequencing.py); their ``solve_s`` counts the coarse solves.
+
 Each run goes through ``simulation.run``, the path of ``warpweft run`` (the summary's
 ``setup_s`` and ``solve_s``).  ``--meshes``, ``--runs``, ``--ranks``, ``--parallel-meshes`` and
-``--linear`` select a part; the progress line says "run k/N" and the time left.
+``--linear`` select a part, and ``--substitution`` adds eq. (25) with the Newton runs it is
+compared with on meshes of its own; the progress line says "run k/N" and the time left.
 
 Each run records the wall time of the solve split into assembly (forms and λ update),
 factorisation (PCSetUp) and the linear solves (MatSolve, the triangular solves, and MatMult, the
@@ -60,6 +64,8 @@ RUNS["slip-gs"] = ("paper-slip", {})
 RUNS["paper-gs"] = ("paper", {})
 ITERATIVE = {"solver.linear": "iterative"}  # CG + GAMG on the blocked layout (solver/linear.py)
 RUNS.update({f"{name}-it": (RUNS[name][0], {**RUNS[name][1], **ITERATIVE}) for name in list(RUNS)})
+# what --substitution runs on its meshes: eq. (25), and Newton cold and nested
+SUBSTITUTION_RUNS = ("substitution", "slip", "slip-gs")
 DIRECT_RUNS = ("floor", "paper", "slip")
 ITERATIVE_RUNS = ("floor-it", "paper-it", "slip-it")
 # a rough cost of each run relative to the floor's, for the time left (calibrated as it runs)
@@ -284,6 +290,13 @@ def targets(results: list[dict[str, Any]]) -> dict[str, Any]:
     out["substitution_over_nested_newton"] = {
         k: 1.0 / v for k, v in ratio("slip-gs", "substitution").items()
     }
+    # every run against both floors, one linear solve on each path
+    for base in ("floor", "floor-it"):
+        out[f"over_{base}"] = {
+            run: vals
+            for run in sorted({r["run"] for r in ok} - {base, "substitution"})
+            if (vals := ratio(run, base))
+        }
     out["serial_over_2_ranks"] = {}
     for (run, nx, ny, k), r in by.items():
         if k == 1 and (run, nx, ny, 2) in by:
@@ -342,6 +355,9 @@ def plot(results: list[dict[str, Any]], path: Path) -> None:
         "floor-it": "k-.",
         "paper-it": "c-.",
         "slip-it": "m-.",
+        "slip-gs": "r:",
+        "paper-gs-it": "c--",
+        "slip-gs-it": "m--",
     }
     for run, style in styles.items():
         for ranks, marker in ((1, "o"), (2, "s")):
@@ -425,6 +441,12 @@ def make_plan(args: argparse.Namespace) -> list[tuple[dict[str, Any], int]]:
         default = not (args.meshes or args.runs) and args.linear != "iterative"
         if default and (nx, ny) == max(subst):  # eq. (25) before the large meshes
             plan += [({"run": "substitution", "nx": nx, "ny": ny}, 1) for nx, ny in subst]
+    if args.substitution:  # eq. (25) against Newton, serially, on meshes of their own
+        for nx, ny in (_mesh(m) for m in args.substitution.split(",")):
+            for run in SUBSTITUTION_RUNS:
+                spec = {"run": run, "nx": nx, "ny": ny}
+                if (spec, 1) not in plan:
+                    plan.append((spec, 1))
     if not args.quick and not args.meshes and not args.runs:
         plan.append(({"run": "floor", "nx": SIZE_MESH[0], "ny": SIZE_MESH[1], "size": True}, 1))
     return plan
@@ -458,6 +480,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--runs", help=f"only these runs, e.g. slip,slip-it (of {', '.join(RUNS)})")
     ap.add_argument("--ranks", default="1,2", help="the rank counts (default 1,2)")
     ap.add_argument("--parallel-meshes", help="run on more than 1 rank only these meshes")
+    ap.add_argument(
+        "--substitution",
+        metavar="MESHES",
+        help="also run substitution, slip and slip-gs serially on these meshes, e.g. 34x19,68x38",
+    )
     args = ap.parse_args(argv)
     if args.child:
         record = child(json.loads(args.child))
@@ -468,6 +495,15 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     if args.runs and any(r not in RUNS for r in args.runs.split(",")):
         ap.error(f"--runs: known runs are {', '.join(RUNS)}")
+    for flag, value in (
+        ("--meshes", args.meshes),
+        ("--parallel-meshes", args.parallel_meshes),
+        ("--substitution", args.substitution),
+    ):
+        try:
+            [_mesh(m) for m in (value.split(",") if value else [])]
+        except ValueError:
+            ap.error(f"{flag}: meshes are NXxNY, comma-separated, e.g. 34x19,68x38 (got {value!r})")
     quick_default = args.quick and args.out is None
     out = Path(args.out) if args.out else (HERE / "runs" if args.quick else HERE)
     stem, png = ("quick", "quick.png") if quick_default else ("results", "scaling.png")

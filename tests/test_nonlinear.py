@@ -5,6 +5,7 @@ JSON; Newton's tolerance and the outer loop's [solver] table."""
 
 from __future__ import annotations
 
+import argparse
 import json
 
 import numpy as np
@@ -194,6 +195,35 @@ def test_bench_quick(tmp_path):
         "growth_exponent",
     ):
         assert key in data["targets"]
+    over = data["targets"]["over_floor"]
+    assert over["slip"] == data["targets"]["slip_over_floor"] and "floor" not in over
+
+
+def test_bench_plan_substitution_meshes():
+    """--substitution adds eq. (25) and the Newton runs it is compared with, serially, on its
+    own meshes and nowhere else, without repeating a run the other flags planned."""
+    from benchmarks.run import main, make_plan
+
+    args = argparse.Namespace(
+        meshes="68x38,272x152",
+        runs="floor,slip",
+        ranks="1,2",
+        parallel_meshes="272x152",
+        linear="both",
+        quick=False,
+        substitution="34x19,68x38",
+    )
+    plan = make_plan(args)
+    specs = [(s["run"], s["nx"], s["ny"], k) for s, k in plan]
+    assert len(specs) == len(set(specs))
+    assert {(r, nx) for r, nx, _, _ in specs if r in ("substitution", "slip-gs")} == {
+        (r, nx) for r in ("substitution", "slip-gs") for nx in (34, 68)
+    }
+    assert ("slip", 34, 19, 1) in specs and ("slip", 68, 38, 1) in specs
+    assert {k for r, nx, _, k in specs if nx == 272} == {1, 2}
+    assert all(k == 1 for r, nx, _, k in specs if nx in (34, 68))
+    with pytest.raises(SystemExit):
+        main(["--substitution", "34by19"])
 
 
 def test_set_atol_and_the_solver_table():
