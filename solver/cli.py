@@ -203,6 +203,11 @@ def parser() -> argparse.ArgumentParser:
     bench.add_argument("--ranks", help="the rank counts, e.g. 1 (default 1,2)")
     bench.add_argument("--parallel-meshes", help="run on more than 1 rank only these meshes")
     bench.add_argument(
+        "--substitution",
+        metavar="MESHES",
+        help="also eq. (25) with slip and slip-gs, serially, on these meshes, e.g. 34x19,68x38",
+    )
+    bench.add_argument(
         "--linear", choices=["direct", "iterative", "both"], help="the linear solvers to run"
     )
 
@@ -883,7 +888,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
         cmd += ["--out", str(Path("results/bench").resolve())]
     if args.budget is not None:
         cmd += ["--budget", str(args.budget)]
-    for flag in ("meshes", "runs", "ranks", "parallel_meshes", "linear"):
+    for flag in ("meshes", "runs", "ranks", "parallel_meshes", "substitution", "linear"):
         if getattr(args, flag) is not None:
             cmd += [f"--{flag.replace('_', '-')}", getattr(args, flag)]
     return subprocess.call(cmd, cwd=checkout() or Path.cwd())
