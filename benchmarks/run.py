@@ -346,7 +346,7 @@ def plot(results: list[dict[str, Any]], path: Path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(figsize=(7, 5))
+    fig, ax = plt.subplots(figsize=(9, 5))
     styles = {
         "floor": "k--",
         "paper": "b-",
@@ -386,12 +386,12 @@ def plot(results: list[dict[str, Any]], path: Path) -> None:
     if floor:
         n0, t0 = floor[0]
         ns = [n0, floor[-1][0]]
-        ax.loglog(ns, [t0 * (n / n0) ** 1.15 for n in ns], "k:", label="N^1.15 (reference)")
+        ax.loglog(ns, [t0 * (n / n0) ** 1.10 for n in ns], "k:", label="N^1.10 (the target)")
     ax.set_xlabel("unknowns N")
     ax.set_ylabel("solve wall time [s]")
     ax.set_title("warpweft: time to solution against the mesh size")
     ax.grid(True, which="both", alpha=0.3)
-    ax.legend(fontsize=7)
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     fig.tight_layout()
     tmp = path.with_name(path.name + ".partial.png")
     fig.savefig(tmp, dpi=120)

@@ -1,6 +1,6 @@
 """A strong and weak scaling model for 8–256 ranks, from the 1- and 2-rank runs of one bench.
 
-python3 benchmarks/scaling_model.py [benchmarks/results.json] [--png benchmarks/scaling_model.png]
+python3 benchmarks/scaling_model.py [benchmarks/results_shared5.json] [--png FILE.png]
 
 It reads, for the largest mesh that has serial and 2-rank records of a pair (``floor``/
 ``slip`` direct, ``floor-it``/``slip-it`` iterative), the serial time of each part and, from the
@@ -24,8 +24,9 @@ It reads, for the largest mesh that has serial and 2-rank records of a pair (``f
 
 Weak scaling keeps N/P = WEAK_PER_RANK; the Newton steps of paper-slip grow as N^NEWTON_GROWTH.
 The direct path is calibrated on the idle-machine reference run (results_direct_idle.json), the
-iterative one on ``results.json``, its times divided by the floor's slow-down between the two
-runs on the same mesh (the machine was shared: a crude correction, reported as load_factor).
+iterative one on ``results_shared5.json`` (the full run of 2026-12-16), its times divided by
+the floor's slow-down between the two runs on the same mesh (the machine was shared: a crude
+correction, reported as load_factor).
 Everything is an extrapolation from two ranks: the plot says so.
 """
 
@@ -334,7 +335,7 @@ def per_rank_table(data: dict[str, Any]) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("results", nargs="?", default=str(HERE / "results.json"))
+    ap.add_argument("results", nargs="?", default=str(HERE / "results_shared5.json"))
     ap.add_argument(
         "--reference",
         default=str(HERE / "results_direct_idle.json"),
