@@ -452,6 +452,12 @@ def make_plan(args: argparse.Namespace) -> list[tuple[dict[str, Any], int]]:
     return plan
 
 
+def _input_error(message: str) -> int:
+    """Bad input: one line on stderr, exit status 2, nothing written."""
+    print(f"warpweft bench: error: {message}", file=sys.stderr)
+    return 2
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="warpweft bench", description=__doc__.splitlines()[0])
     ap.add_argument(
@@ -494,7 +500,7 @@ def main(argv: list[str] | None = None) -> int:
             print("BENCH " + json.dumps(record), flush=True)
         return 0
     if args.runs and any(r not in RUNS for r in args.runs.split(",")):
-        ap.error(f"--runs: known runs are {', '.join(RUNS)}")
+        return _input_error(f"--runs: known runs are {', '.join(RUNS)} (got {args.runs!r})")
     for flag, value in (
         ("--meshes", args.meshes),
         ("--parallel-meshes", args.parallel_meshes),
@@ -503,7 +509,9 @@ def main(argv: list[str] | None = None) -> int:
         try:
             [_mesh(m) for m in (value.split(",") if value else [])]
         except ValueError:
-            ap.error(f"{flag}: meshes are NXxNY, comma-separated, e.g. 34x19,68x38 (got {value!r})")
+            return _input_error(
+                f"{flag}: meshes are NXxNY, comma-separated, e.g. 34x19,68x38 (got {value!r})"
+            )
     quick_default = args.quick and args.out is None
     out = Path(args.out) if args.out else (HERE / "runs" if args.quick else HERE)
     stem, png = ("quick", "quick.png") if quick_default else ("results", "scaling.png")

@@ -222,8 +222,8 @@ def test_bench_plan_substitution_meshes():
     assert ("slip", 34, 19, 1) in specs and ("slip", 68, 38, 1) in specs
     assert {k for r, nx, _, k in specs if nx == 272} == {1, 2}
     assert all(k == 1 for r, nx, _, k in specs if nx in (34, 68))
-    with pytest.raises(SystemExit):
-        main(["--substitution", "34by19"])
+    assert main(["--substitution", "34by19"]) == 2
+    assert main(["--runs", "floor,slipp"]) == 2
 
 
 def test_set_atol_and_the_solver_table():
