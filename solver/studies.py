@@ -167,6 +167,15 @@ class _Fallback:
     def atol(self) -> float | None:
         return self.plain.atol
 
+    @property
+    def workspace_retries(self) -> int:
+        """The solves that either solver repeated after MUMPS ran out of workspace."""
+        return self.plain.workspace_retries + self.energy.workspace_retries
+
+    def linear_failure(self) -> str | None:
+        """Why the last solve's last linear solve failed, or None."""
+        return self.last.linear_failure()
+
     def solve(self) -> tuple[int, int, float]:
         u = self.plain.u
         start = u.x.array.copy()
