@@ -2,13 +2,15 @@
 preconditioner in u or in (w, d) (``linear.WD_SPLIT``): one run, its times, iterations,
 reaction and peak memory.
 
-    python3 benchmarks/wd_stick.py NX NY u|wd [CASE]     # under mpirun -n N for N ranks
+    python3 benchmarks/wd_stick.py NX NY u|wd [CASE] [--refresh-its K]   # mpirun -n N: N ranks
 
+``--refresh-its`` sets ``linear.REFRESH_ITS`` (a new multigrid setup once CG needs more).
 Records: benchmarks/wd_stick8.json (paper), wd_slip9.json (paper-slip).
 """
 
 from __future__ import annotations
 
+import argparse
 import json
 import sys
 
@@ -18,20 +20,27 @@ from solver import config, linear, simulation
 
 
 def main(argv: list[str]) -> int:
-    nx, ny, variables = int(argv[0]), int(argv[1]), argv[2]
-    case = argv[3] if len(argv) > 3 else "paper"
-    linear.WD_SPLIT = variables == "wd"
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("nx", type=int)
+    ap.add_argument("ny", type=int)
+    ap.add_argument("variables", choices=["u", "wd"])
+    ap.add_argument("case", nargs="?", default="paper")
+    ap.add_argument("--refresh-its", type=int, default=linear.REFRESH_ITS)
+    args = ap.parse_args(argv)
+    linear.WD_SPLIT = args.variables == "wd"
+    linear.REFRESH_ITS = args.refresh_its
     overrides = {
-        "plate.nx": nx,
-        "plate.ny": ny,
+        "plate.nx": args.nx,
+        "plate.ny": args.ny,
         "solver.linear": "iterative",
-        "solver.grid_sequence": 4 if nx >= 816 else 3,
+        "solver.grid_sequence": 4 if args.nx >= 816 else 3,
     }
-    s = simulation.run(config.load(case).with_overrides(overrides), quiet=True).summary
+    s = simulation.run(config.load(args.case).with_overrides(overrides), quiet=True).summary
     coarse = s["grid_sequence"]["coarse_s"]
     record = {
-        "case": case,
+        "case": args.case,
         "wd": linear.WD_SPLIT,
+        "refresh_its": linear.REFRESH_ITS,
         "ranks": MPI.COMM_WORLD.size,
         "solve+coarse": s["solve_s"] + coarse,
         "solve": s["solve_s"],
