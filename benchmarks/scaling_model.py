@@ -1,10 +1,11 @@
 """A strong and weak scaling model for 8–256 ranks, from the 1- and 2-rank runs of one bench.
 
-python3 benchmarks/scaling_model.py [benchmarks/results_shared5.json] [--png FILE.png]
+python3 benchmarks/scaling_model.py [benchmarks/results.json] [--png FILE.png]
 
-It reads, for the largest mesh that has serial and 2-rank records of a pair (``floor``/
-``slip`` direct, ``floor-it``/``slip-it`` iterative), the serial time of each part and, from the
-2-rank record, PETSc's per-rank messages and bytes, and predicts the solve time on P ranks:
+It reads, for the largest mesh that has serial and 2-rank records of a run, the serial time of
+each part and, from the 2-rank record, PETSc's per-rank messages and bytes, and predicts the
+solve time on P ranks, for the direct runs (``floor``, ``paper``, ``slip``) and the iterative
+ones (``floor-it``, ``paper-it`` or ``paper-gs-it``, ``slip-it`` or ``slip-gs-it``):
 
 - assembly (residuals, Jacobians, λ) and everything local: divided by P (no communication
   beyond the ghost layer, which DOLFINx exchanges with its neighbours);
@@ -16,17 +17,20 @@ It reads, for the largest mesh that has serial and 2-rank records of a pair (``f
   fixed COARSE_FRACTION of the serial iteration time plus a gather at ALPHA·log₂P (it does not
   shrink with P: it is what stops strong scaling first); multigrid setup like an iteration
   (local part / P, plus its messages); iterations per Newton step and Newton steps as measured
-  (mesh-independent iterations is an assumption backed by the 42k → 167k runs);
+  (mesh-independent iterations is an assumption backed by the floor's 15–28 iterations from
+  10.8k to 1.49M). With nested iteration (``-gs-``) the coarse levels are counted in the
+  run's times and iterations, and so scale like the fine one;
 - direct (MUMPS): the numeric factorisation as Amdahl's law with the serial fraction s fitted
-  to the measured 1 → 2 rank speed-up of PCSetUp (on a shared 2-core machine, so s is an upper
-  bound), growing with N as N^γ, γ fitted to the serial floor runs (γ → 1.5 for 2D nested
-  dissection once the top separators dominate); the triangular solves likewise.
+  to the measured 1 → 2 rank speed-up of PCSetUp (on a 2-core machine whose cores share the
+  memory bandwidth, so s is an upper bound), growing with N as N^γ, γ fitted to the serial
+  floor runs (γ → 1.5 for 2D nested dissection once the top separators dominate); the
+  triangular solves likewise.
 
-Weak scaling keeps N/P = WEAK_PER_RANK; the Newton steps of paper-slip grow as N^NEWTON_GROWTH.
-The direct path is calibrated on the idle-machine reference run (results_direct_idle.json), the
-iterative one on ``results_shared5.json`` (the full run of 2026-12-16), its times divided by
-the floor's slow-down between the two runs on the same mesh (the machine was shared: a crude
-correction, reported as load_factor).
+Weak scaling keeps N/P = WEAK_PER_RANK. The Newton steps of stick/slip from a cold start grow
+as N^NEWTON_GROWTH; nested iteration's fine-mesh steps do not grow (9 + 1 to 10 + 2 from 10.8k
+to 1.49M in results.json).  Every run is calibrated on ``results.json`` (the full run of
+2026-12-17 on the idle machine), times as measured; a run that it lacks at 1 and 2 ranks
+(direct ``slip``) comes from ``--reference`` (results_direct_idle.json, 2026-12-16, idle).
 Everything is an extrapolation from two ranks: the plot says so.
 """
 
@@ -89,17 +93,17 @@ def growth(by: dict[tuple, dict[str, Any]], run: str) -> float:
     return math.log(t1 / t0) / math.log(n1 / n0)
 
 
-def iterative_model(serial: dict[str, Any], parallel: dict[str, Any], load: float):
-    """t(N, P) for the iterative path: serial costs from ``serial`` (divided by ``load``, the
-    slow-down of this run against the idle reference), messages and bytes per iteration and
-    per setup from the 2-rank record ``parallel`` (bytes scaled to the interface length)."""
+def iterative_model(serial: dict[str, Any], parallel: dict[str, Any]):
+    """t(N, P) for the iterative path: serial costs from ``serial``, messages and bytes per
+    iteration and per setup from the 2-rank record ``parallel`` (bytes scaled to the interface
+    length)."""
     n0 = serial["dofs"]
     rank0 = serial["per_rank"][0]
     its = sum(serial["krylov_iterations"])
     setups = max(rank0["PCSetUp"]["count"], 1)
-    t_it = rank0["KSPSolve"]["time"] / max(its, 1) / load  # one serial iteration
-    t_setup = rank0["PCSetUp"]["time"] / setups / load
-    t_local = serial["solve_s"] / load - t_it * its - t_setup * setups  # assembly, λ, vectors
+    t_it = rank0["KSPSolve"]["time"] / max(its, 1)  # one serial iteration
+    t_setup = rank0["PCSetUp"]["time"] / setups
+    t_local = serial["solve_s"] - t_it * its - t_setup * setups  # assembly, λ, vectors
     its2 = max(sum(parallel["krylov_iterations"]), 1)
     setups2 = max(parallel["per_rank"][0]["PCSetUp"]["count"], 1)
     interface = math.sqrt(n0 / parallel["dofs"])  # the 2-rank counts at this mesh
@@ -138,7 +142,6 @@ def iterative_model(serial: dict[str, Any], parallel: dict[str, Any], load: floa
         "bytes_per_iteration_2_ranks": bytes_it,
         "messages_per_setup_2_ranks": msg_setup,
         "bytes_per_setup_2_ranks": bytes_setup,
-        "load_factor": load,
     }
     return t, info
 
@@ -175,10 +178,22 @@ def _largest_serial(by: dict[tuple, dict[str, Any]], run: str) -> dict[str, Any]
     return max(rs, key=lambda r: r["dofs"]) if rs else None
 
 
+# the runs of the model: (kind, candidates, the mesh of the strong-scaling curve, whether the
+# Newton steps grow with the mesh); the first candidate that has a 1- and 2-rank pair is used
+PATHS = {
+    "floor": ("direct", ("floor",), 16e6, False),
+    "paper": ("direct", ("paper",), 16e6, False),
+    "slip": ("direct", ("slip",), 6e6, True),
+    "floor-it": ("iterative", ("floor-it",), 16e6, False),
+    "paper-it": ("iterative", ("paper-gs-it", "paper-it"), 16e6, False),
+    "slip-it": ("iterative", ("slip-gs-it", "slip-it"), 6e6, True),
+}
+
+
 def model(data: dict[str, Any], reference: dict[str, Any]) -> dict[str, Any]:
-    """The model: the direct path from ``reference`` (an idle-machine run), the iterative path
-    from ``data``, its times scaled by the floor's slow-down between the two runs."""
-    by, ref = _by(data["results"]), _by(reference["results"])
+    """The model of every path in PATHS, from ``data``, or from ``reference`` for a run that
+    ``data`` does not hold on 1 and 2 ranks."""
+    sources = [_by(data["results"]), _by(reference["results"])]
     out: dict[str, Any] = {
         "assumptions": {
             "alpha_s": ALPHA,
@@ -190,32 +205,24 @@ def model(data: dict[str, Any], reference: dict[str, Any]) -> dict[str, Any]:
         },
         "paths": {},
     }
-    for run, kind in (
-        ("floor", "direct"),
-        ("slip", "direct"),
-        ("floor-it", "iterative"),
-        ("slip-it", "iterative"),
-    ):
+    for kind, candidates, strong_n, steps_grow in PATHS.values():
+        found = [
+            (run, by, pair)
+            for by in sources
+            for run in candidates
+            if (pair := _largest_pair(by, run)) is not None
+        ]
+        if not found:
+            continue
+        run, by, (serial, parallel) = found[0]
         if kind == "direct":
-            pair = _largest_pair(ref, run)
-            if pair is None:
-                continue
-            serial, parallel = pair
-            t, info = direct_model(serial, parallel, growth(ref, "floor"))
-            load = 1.0
+            t, info = direct_model(serial, parallel, growth(by, "floor"))
         else:
-            serial, pair = _largest_serial(by, run), _largest_pair(by, run)
-            floor = by.get(("floor", serial["nx"], serial["ny"], 1)) if serial else None
-            floor_ref = ref.get(("floor", serial["nx"], serial["ny"], 1)) if serial else None
-            if pair is None or floor is None or floor_ref is None:
-                continue
-            parallel = pair[1]
-            load = floor["solve_s"] / floor_ref["solve_s"]
-            t, info = iterative_model(serial, parallel, load)
+            t, info = iterative_model(serial, parallel)
+        info["run"] = run
+        info["source"] = "data" if by is sources[0] else "reference"
         n0 = serial["dofs"]
-        slip = run.startswith("slip")
-        strong_n = 6e6 if slip else 16e6
-        growth_n = NEWTON_GROWTH if slip else 0.0
+        growth_n = NEWTON_GROWTH if steps_grow and "-gs" not in run else 0.0
         strong = {p: t(strong_n, p, newton_scale=(strong_n / n0) ** growth_n) for p in RANKS}
         weak = {
             p: t(WEAK_PER_RANK * p, p, newton_scale=(WEAK_PER_RANK * p / n0) ** growth_n)
@@ -224,8 +231,7 @@ def model(data: dict[str, Any], reference: dict[str, Any]) -> dict[str, Any]:
         out["paths"][run] = {
             "kind": kind,
             "calibration": info,
-            "measured_s": {1: serial["solve_s"] / load}
-            | ({2: parallel["solve_s"] / load} if parallel["dofs"] == n0 else {}),
+            "measured_s": {1: serial["solve_s"], 2: parallel["solve_s"]},
             "model_at_measured_s": {1: t(n0, 1), 2: t(n0, 2)},
             "strong_dofs": strong_n,
             "strong_s": strong,
@@ -242,7 +248,15 @@ def plot(result: dict[str, Any], path: Path) -> None:
     import matplotlib.pyplot as plt
 
     fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11, 4.5))
-    colours = {"floor": "k", "slip": "r", "floor-it": "b", "slip-it": "m"}
+    colours = {
+        "floor": "k",
+        "paper": "0.5",
+        "slip": "r",
+        "floor-it": "b",
+        "paper-gs-it": "c",
+        "slip-gs-it": "m",
+        "slip-it": "m",
+    }
     for run, m in result["paths"].items():
         c = colours.get(run, "g")
         ps = sorted(m["strong_s"], key=int)
@@ -265,7 +279,9 @@ def plot(result: dict[str, Any], path: Path) -> None:
         ax1.loglog(list(meas), list(meas.values()), "o", color=c)
     ax1.set_xlabel("ranks P")
     ax1.set_ylabel("solve time [s] (extrapolated)")
-    ax1.set_title("strong: 16M (floor), 6M (slip); dots: measured, calibration mesh", fontsize=9)
+    ax1.set_title(
+        "strong: 16M (floor, paper), 6M (stick/slip); dots: measured, calibration mesh", fontsize=9
+    )
     ax2.set_xlabel("ranks P")
     ax2.set_ylabel("solve time [s]")
     ax2.set_title("weak scaling, 250k unknowns per rank (model)")
@@ -311,7 +327,7 @@ def per_rank_table(data: dict[str, Any]) -> str:
         "|---|---|---|---|---|---|---|---|",
     ]
     for (run, nx, ny, k), r in sorted(by.items()):
-        if k != 2 or not run.startswith(("slip", "floor")):
+        if k != 2 or not run.startswith(("slip", "floor", "paper")):
             continue
         serial = by.get((run, nx, ny, 1))
         for rec in (serial, r):
@@ -335,11 +351,11 @@ def per_rank_table(data: dict[str, Any]) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("results", nargs="?", default=str(HERE / "results_shared5.json"))
+    ap.add_argument("results", nargs="?", default=str(HERE / "results.json"))
     ap.add_argument(
         "--reference",
         default=str(HERE / "results_direct_idle.json"),
-        help="an idle-machine run with the direct path on 1 and 2 ranks",
+        help="a run for the paths that RESULTS lacks on 1 and 2 ranks",
     )
     ap.add_argument("--png", default=str(HERE / "scaling_model.png"))
     ap.add_argument("--json", action="store_true", help="print the model as JSON")
