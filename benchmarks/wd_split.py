@@ -68,7 +68,7 @@ def main(argv: list[str] | None = None) -> int:
         "--newton",
         default="",
         help="NXxNY,...: also solve paper-slip end to end (iterative, nested iteration) with and "
-        "without linear.WD_SPLIT",
+        "without solver.pc_variables = 'wd'",
     )
     ap.add_argument("--out", default="benchmarks/wd_split.json")
     args = ap.parse_args(argv)
@@ -116,7 +116,7 @@ def solve_newton(nx: int, ny: int, *, wd: bool) -> dict[str, Any]:
     from mpi4py import MPI
     from petsc4py import PETSc
 
-    from solver import config, linear, simulation
+    from solver import config, simulation
 
     levels = max(0, int(math.floor(math.log2(nx / 34.0))))
     cfg = config.load("paper-slip").with_overrides(
@@ -125,16 +125,12 @@ def solve_newton(nx: int, ny: int, *, wd: bool) -> dict[str, Any]:
             "plate.ny": ny,
             "solver.linear": "iterative",
             "solver.grid_sequence": levels,
+            "solver.pc_variables": "wd" if wd else "u",
         }
     )
-    saved = linear.WD_SPLIT
-    linear.WD_SPLIT = wd
     PETSc.Log.begin()
     before = {n: PETSc.Log.Event(n).getPerfInfo()["time"] for n in ("PCSetUp", "KSPSolve")}
-    try:
-        s = simulation.run(cfg, quiet=True).summary
-    finally:
-        linear.WD_SPLIT = saved
+    s = simulation.run(cfg, quiet=True).summary
     comm = MPI.COMM_WORLD
     events = {
         n: comm.allreduce(PETSc.Log.Event(n).getPerfInfo()["time"] - before[n], op=MPI.MAX)

@@ -1,5 +1,5 @@
 """A case (default `paper`, all stick) on the iterative path with nested iteration, the
-preconditioner in u or in (w, d) (``linear.WD_SPLIT``): one run, its times, iterations,
+preconditioner in u or in (w, d) (``solver.pc_variables``): one run, its times, iterations,
 reaction and peak memory.
 
     python3 benchmarks/wd_stick.py NX NY u|wd [CASE] [--refresh-its K]   # mpirun -n N: N ranks
@@ -27,19 +27,19 @@ def main(argv: list[str]) -> int:
     ap.add_argument("case", nargs="?", default="paper")
     ap.add_argument("--refresh-its", type=int, default=linear.REFRESH_ITS)
     args = ap.parse_args(argv)
-    linear.WD_SPLIT = args.variables == "wd"
     linear.REFRESH_ITS = args.refresh_its
     overrides = {
         "plate.nx": args.nx,
         "plate.ny": args.ny,
         "solver.linear": "iterative",
         "solver.grid_sequence": 4 if args.nx >= 816 else 3,
+        "solver.pc_variables": args.variables,
     }
     s = simulation.run(config.load(args.case).with_overrides(overrides), quiet=True).summary
     coarse = s["grid_sequence"]["coarse_s"]
     record = {
         "case": args.case,
-        "wd": linear.WD_SPLIT,
+        "wd": args.variables == "wd",
         "refresh_its": linear.REFRESH_ITS,
         "ranks": MPI.COMM_WORLD.size,
         "solve+coarse": s["solve_s"] + coarse,

@@ -160,6 +160,13 @@ def parser() -> argparse.ArgumentParser:
         "iterative: CG + GAMG on the blocked layout; auto: iterative on large meshes)",
     )
     run.add_argument(
+        "--pc-variables",
+        choices=["u", "wd"],
+        help="what the iterative path preconditions in (solver.pc_variables; default u, the "
+        "displacements; wd: w = (u1 + u2)/2 and d = u1 - u2 at each node, faster where "
+        "everything sticks, slower where the plate slides)",
+    )
+    run.add_argument(
         "--grid-sequence",
         type=_nonnegative_int,
         metavar="N",
@@ -533,6 +540,7 @@ CASE_FLAGS = (
     ("inner", "solver.inner"),
     ("grid_sequence", "solver.grid_sequence"),
     ("linear", "solver.linear"),
+    ("pc_variables", "solver.pc_variables"),
 )
 
 

@@ -88,6 +88,9 @@ SCHEMA: dict[str, Any] = {
         # the linear solver inside Newton: "direct" (MUMPS), "iterative" (CG + GAMG on the
         # blocked layout), "auto" (by size); see solver/linear.py
         "linear": ("str", "direct", ("direct", "iterative", "auto")),
+        # the variables the iterative path preconditions in: "u" (the displacements) or "wd",
+        # (w, d) = ((u¹ + u²)/2, u¹ − u²) at each node (linear.WDSplit); benchmarks/wd_split.md
+        "pc_variables": ("str", "u", ("u", "wd")),
         # nested iteration: first solve on this many coarser meshes (solver/sequencing.py)
         "grid_sequence": ("int", 0, ">= 0"),
         "petsc": ("table", {}, None),

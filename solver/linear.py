@@ -9,8 +9,8 @@
   across Newton and outer steps;
 - ``"auto"``: iterative from :data:`AUTO_CROSSOVER` unknowns on, direct below.
 
-With :data:`WD_SPLIT` the iterative path's preconditioner works in the variables
-(w, d) = ((u¹ + u²)/2, u¹ − u²) of each node (:class:`WDSplit`); it is off by default.
+With ``solver.pc_variables = "wd"`` the iterative path's preconditioner works in the variables
+(w, d) = ((u¹ + u²)/2, u¹ − u²) of each node (:class:`WDSplit`); the default is "u".
 
 Both work on the *blocked* layout, one vector field (u¹ₓ, u¹ᵧ, u²ₓ, u²ᵧ) of block size 4, where
 the friction term, which couples the layers node by node, is point-block diagonal: the model
@@ -39,11 +39,6 @@ REFRESH_ITS = 30
 # ... whatever Newton's rate: with multigrid CG's iteration count alone says whether the kept
 # setup still preconditions the new Jacobian (a factorisation is judged by |F|'s fall as well)
 REFRESH_DROP = math.inf
-
-# whether the iterative path preconditions in the variables (w, d) = ((u¹ + u²)/2, u¹ − u²) of
-# each node (WDSplit): half the CG iterations, but a MatPtAP per setup and one more matrix
-# (measured: benchmarks/README.md)
-WD_SPLIT = False
 
 # CG + GAMG for the symmetric positive definite Jacobians of the blocked layout
 ITERATIVE_PETSC: dict[str, Any] = {

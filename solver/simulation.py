@@ -645,6 +645,11 @@ def inner_solver(model: TwoLayerModel, cfg: Config, *, options: dict[str, Any]) 
                 "solver.linear = 'iterative' needs contact.friction = 'regularised' and "
                 "contact.pressure = 'outer' (the blocked layout)"
             )
+    if cfg["solver"]["pc_variables"] == "wd" and cfg["solver"]["linear"] == "direct":
+        raise InputError(
+            "solver.pc_variables = 'wd' needs the iterative path "
+            "(solver.linear = 'iterative', or 'auto' on a large mesh)"
+        )
     iterative = model.linear == "iterative"
     if iterative:  # CG + GAMG; the user's options come last
         options = {**linear.ITERATIVE_PETSC, **options}
@@ -660,7 +665,7 @@ def inner_solver(model: TwoLayerModel, cfg: Config, *, options: dict[str, Any]) 
         solver = NewtonSolver(model.residual, model.jacobian, model.u, model.bcs, **kwargs)
     if iterative:
         solver.set_near_nullspace(linear.rigid_motions(model.V))
-        if linear.WD_SPLIT:
+        if cfg["solver"]["pc_variables"] == "wd":
             linear.precondition_in_wd(solver.snes.getKSP())
     return solver
 

@@ -181,6 +181,14 @@ BAD: dict[str, Bad] = {
         ("paper-slip", "--linear", "iterative", "--friction", "exact", *SMALL),
         ("solver.linear = 'iterative'", "regularised"),
     ),
+    "pc-variables-unknown-cli": Bad(
+        ("paper-slip", "--pc-variables", "uw", *SMALL),
+        ("--pc-variables", "'uw'", "u, wd"),
+    ),
+    "pc-variables-wd-direct-cli": Bad(
+        ("paper-slip", "--pc-variables", "wd", *SMALL),
+        ("solver.pc_variables = 'wd'", "iterative path"),
+    ),
     # configuration structure
     "unknown-key": _toml("contact", "etaa", "1.0", "unknown key 'contact.etaa'", "'contact.eta'"),
     "unknown-section": _toml("plates", "nx", "3", "unknown key 'plates'", "'plate'"),

@@ -47,7 +47,7 @@ def test_iterative_gives_newtons_answer(newton_lu, case, inner):
     assert s["converged"] and s["dofs"] == ref["dofs"]
     ls = s["linear_solver"]
     assert (ls["kind"], ls["layout"], ls["ksp"], ls["pc"]) == ("iterative", "blocked", "cg", "gamg")
-    assert ls["pc_variables"] == ("w, d" if linear.WD_SPLIT else "u")
+    assert ls["pc_variables"] == "u"
     assert ls["iterations"] > 0
     reaction = np.array([s["reaction_right"][k] for k in "xy"])
     expected = np.array([ref["reaction_right"][k] for k in "xy"])
@@ -141,12 +141,20 @@ def test_change_of_variables():
         assert diagonal == pytest.approx([2.0 if i % 4 < 2 else 0.5], rel=1e-14)
 
 
-def test_wd_split_gives_the_u_preconditioners_answer(monkeypatch):
-    """CG + GAMG preconditioned in (w, d) (linear.WD_SPLIT) and in u: the same Newton answer."""
-    runs = {}
-    for wd in (False, True):
-        monkeypatch.setattr(linear, "WD_SPLIT", wd)
-        runs[wd] = _solve("paper-slip", **{"solver.linear": "iterative"}).summary
+def test_wd_needs_the_iterative_path():
+    """solver.pc_variables = 'wd' with the direct solver is refused before the solve."""
+    with pytest.raises(config.InputError, match="pc_variables = 'wd' needs the iterative path"):
+        _solve("paper-slip", **{"solver.pc_variables": "wd"})
+
+
+def test_wd_split_gives_the_u_preconditioners_answer():
+    """CG + GAMG preconditioned in (w, d) (solver.pc_variables) and in u: the same Newton answer."""
+    runs = {
+        wd: _solve(
+            "paper-slip", **{"solver.linear": "iterative", "solver.pc_variables": variables}
+        ).summary
+        for wd, variables in ((False, "u"), (True, "wd"))
+    }
     u, wd = runs[False], runs[True]
     assert (u["linear_solver"]["pc_variables"], wd["linear_solver"]["pc_variables"]) == (
         "u",
