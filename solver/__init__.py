@@ -22,6 +22,7 @@ steps), :mod:`solver.draping` (the blank formed in space over a punch), :mod:`so
 summary.json, the fields), :mod:`solver.results` (the result folder, written atomically),
 :mod:`solver.figures` (the pictures), :mod:`solver.reference` (closed forms for verification),
 :mod:`solver.config` (the TOML cases), :mod:`solver.compat` (the gmsh → DOLFINx conversion),
+:mod:`solver.partition` (the cells' distribution over the ranks),
 :mod:`solver.cli` (the command line), :mod:`solver.plan` (the paths a command reads and writes,
 for the launcher), :mod:`solver.checkpoint` (fields written and read back with adios4dolfinx),
 :mod:`solver.restart` (continuing a stepped run), :mod:`solver.provenance` (versions and schema

@@ -8,6 +8,8 @@ from dolfinx import mesh as dmesh
 from dolfinx.io import gmshio
 from dolfinx.io.utils import distribute_entity_data
 
+from .partition import bisection_partitioner
+
 
 def model_to_mesh(model, comm, rank: int, *, gdim: int = 2, shared_facet: bool = False):
     """(mesh, facet_tags) from a gmsh model: the cells of its highest-dimensional physical groups,
@@ -42,9 +44,7 @@ def model_to_mesh(model, comm, rank: int, *, gdim: int = 2, shared_facet: bool =
     domain = gmshio.ufl_mesh(cell_id, gdim, dtype=x.dtype)
     cell_type = cpp.mesh.to_type(str(domain.ufl_cell()))
     cells = cells[:, gmshio.cell_perm_array(cell_type, num_nodes)]
-    partitioner = None
-    if shared_facet:
-        partitioner = dmesh.create_cell_partitioner(dmesh.GhostMode.shared_facet)
+    partitioner = bisection_partitioner(x[:, :gdim], ghost_facets=shared_facet)
     mesh = dmesh.create_mesh(comm, cells, x[:, :gdim], domain, partitioner)
 
     fdim = mesh.topology.dim - 1
