@@ -30,8 +30,9 @@ def coordinate_bisection(points: np.ndarray, parts: int) -> np.ndarray:
         lower = count // 2
         sub = points[index]
         axis = int(np.argmax(sub.max(axis=0) - sub.min(axis=0)))
-        order = index[np.argsort(sub[:, axis], kind="stable")]
         cut = (index.size * lower) // count
+        # a selection, not a sort: the cut-th smallest coordinate in its place, smaller before it
+        order = index[np.argpartition(sub[:, axis], cut)]
         pending += [(order[:cut], first, lower), (order[cut:], first + lower, count - lower)]
     return owner
 

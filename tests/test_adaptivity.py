@@ -232,7 +232,7 @@ def test_dwr_same_with_the_iterative_solver(solved) -> None:
     comm = solved.model.mesh.comm
     results = []
     for sim in (solved, blocked):
-        # each run has its own mesh, and the partitioner may split it differently
+        # each run builds its own mesh, so the local arrays need not line up: compare the sums
         nq = sim.model.Q.dofmap.index_map.size_local
         cells, _, signed = adaptivity.dual_weighted_residual(sim.model)
         results.append((signed, comm.allreduce(float(cells.x.array[:nq].sum()), op=MPI.SUM)))
