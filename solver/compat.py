@@ -33,6 +33,17 @@ def model_to_mesh(model, comm, rank: int, *, gdim: int = 2, shared_facet: bool =
         else:
             facets = np.asarray(topologies[facet_id]["topology"], dtype=np.int64)
             values = np.asarray(topologies[facet_id]["cell_data"], dtype=np.int32)
+        # DOLFINx gives every node the owner of a cell around it: a node of no cell (of a
+        # surface outside the physical groups, say) has none, and create_mesh aborts MPI
+        used = np.unique(cells)
+        if used.size < len(x):
+            number = np.full(len(x), -1, dtype=np.int64)
+            number[used] = np.arange(used.size)
+            x, cells = x[used], number[cells]
+            if facets.size:
+                facets = number[facets]
+                kept = (facets >= 0).all(axis=1)
+                facets, values = facets[kept], values[kept]
         header = (cell_id, cells.shape[1], facets.shape[1])
     cell_id, num_nodes, num_facet_nodes = comm.bcast(header, root=rank)
     if comm.rank != rank:

@@ -184,7 +184,39 @@ def _read(gmsh, path: str) -> dict[str, int]:
     _, coords, _ = gmsh.model.mesh.getNodes()
     if coords.size and np.abs(coords.reshape(-1, 3)[:, 2]).max() > 1e-12:
         raise InputError(f"mesh file {path!r}: the plate must lie in the plane z = 0")
-    return _groups(gmsh, source=path)
+    tags = _groups(gmsh, source=path)
+    _check_cells(gmsh, path, tags)
+    return tags
+
+
+def _check_cells(gmsh, path: str, tags: dict[str, int]) -> None:
+    """The plate's physical surfaces hold one cell type, and the boundary groups lie on them."""
+    surfaces = [
+        entity
+        for dim, tag in gmsh.model.getPhysicalGroups(2)
+        for entity in gmsh.model.getEntitiesForPhysicalGroup(dim, tag)
+    ]
+    types = sorted({int(t) for e in surfaces for t in gmsh.model.mesh.getElementTypes(2, e)})
+    if len(types) > 1:
+        names = " and ".join(gmsh.model.mesh.getElementProperties(t)[0] for t in types)
+        raise InputError(
+            f"mesh file {path!r} mixes {names} cells: a DOLFINx mesh has one cell type "
+            "(mesh every surface with triangles, or recombine every one: Mesh.RecombineAll = 1)"
+        )
+    nodes = [n for e in surfaces for n in gmsh.model.mesh.getElements(2, e)[2]]
+    plate = np.unique(np.concatenate(nodes)) if nodes else np.empty(0, dtype=np.uint64)
+    for name, tag in tags.items():
+        edges = [
+            n
+            for curve in gmsh.model.getEntitiesForPhysicalGroup(1, tag)
+            for n in gmsh.model.mesh.getElements(1, curve)[2]
+        ]
+        on = np.concatenate(edges) if edges else np.empty(0, dtype=np.uint64)
+        if on.size == 0 or not np.isin(on, plate).all():
+            raise InputError(
+                f"mesh file {path!r}: the physical group {name!r} has no edge, or edges off "
+                "the cells of the plate's physical surface"
+            )
 
 
 def _groups(gmsh, *, source: str) -> dict[str, int]:

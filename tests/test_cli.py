@@ -78,6 +78,38 @@ def gmsh_mesh(path: Path, *, dim: int, groups: tuple[str, ...]) -> Path:
     return path
 
 
+def halves_mesh(path: Path, *, mixed: bool) -> Path:
+    """The unit plate as two rectangles, left and right: triangles on the left and
+    quadrilaterals on the right (``mixed``), or triangles only with the right half outside the
+    physical surface and Γ₁ ("loaded") on its far edge."""
+    import gmsh
+
+    gmsh.initialize(interruptible=False)
+    try:
+        gmsh.option.setNumber("General.Terminal", 0)
+        gmsh.model.add("halves")
+        left = gmsh.model.occ.addRectangle(0, 0, 0, 5, 5)
+        right = gmsh.model.occ.addRectangle(5, 0, 0, 5, 5)
+        gmsh.model.occ.fragment([(2, left)], [(2, right)])
+        gmsh.model.occ.synchronize()
+        gmsh.model.addPhysicalGroup(2, [left, right] if mixed else [left], name="plate")
+        for name, x in (("clamped", 0.0), ("loaded", 10.0)):
+            curves = [
+                t
+                for _, t in gmsh.model.getEntities(1)
+                if abs(gmsh.model.occ.getCenterOfMass(1, t)[0] - x) < 1e-12
+            ]
+            gmsh.model.addPhysicalGroup(1, curves, name=name)
+        if mixed:
+            gmsh.model.mesh.setRecombine(2, right)
+        gmsh.option.setNumber("Mesh.MeshSizeMax", 2.5)
+        gmsh.model.mesh.generate(2)
+        gmsh.write(str(path))
+    finally:
+        gmsh.finalize()
+    return path
+
+
 def _junk(path: Path) -> Path:
     path.write_text("$MeshFormat\nnot a mesh\n")
     return path
@@ -230,6 +262,16 @@ BAD: dict[str, Bad] = {
         ("box.msh", "3D", "2D"),
         mesh=lambda tmp: gmsh_mesh(tmp / "box.msh", dim=3, groups=("clamped", "loaded")),
     ),
+    "mesh-mixed-cells": Bad(
+        ("paper-slip", "--mesh", "{mesh}", "--quiet"),
+        ("mixed.msh", "mixes Triangle 3 and Quadrilateral 4", "one cell type"),
+        mesh=lambda tmp: halves_mesh(tmp / "mixed.msh", mixed=True),
+    ),
+    "mesh-group-off-the-plate": Bad(
+        ("paper-slip", "--mesh", "{mesh}", "--quiet"),
+        ("half.msh", "'loaded'", "off the cells"),
+        mesh=lambda tmp: halves_mesh(tmp / "half.msh", mixed=False),
+    ),
     # output and invocation
     "unknown-petsc-option": Bad(
         ("paper-slip", *SMALL, "-snes_rtoll", "1e-8"), ("-snes_rtoll", "never used", "PETSc")
@@ -250,6 +292,7 @@ BAD: dict[str, Bad] = {
 BAD_NP2 = (
     "eta-negative",
     "mesh-without-groups",
+    "mesh-mixed-cells",
     "unknown-petsc-option",
     "petsc-unknown-type",
     "no-support-along-y",
