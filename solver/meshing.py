@@ -190,21 +190,30 @@ def _read(gmsh, path: str) -> dict[str, int]:
 
 
 def _check_cells(gmsh, path: str, tags: dict[str, int]) -> None:
-    """The plate's physical surfaces hold one cell type, and the boundary groups lie on them."""
+    """The plate's physical surfaces hold one cell type, of order 1, and the boundary groups lie
+    on them."""
     surfaces = [
         entity
         for dim, tag in gmsh.model.getPhysicalGroups(2)
         for entity in gmsh.model.getEntitiesForPhysicalGroup(dim, tag)
     ]
     types = sorted({int(t) for e in surfaces for t in gmsh.model.mesh.getElementTypes(2, e)})
+    if not types:
+        raise InputError(f"mesh file {path!r}: the plate's physical surfaces hold no cells")
     if len(types) > 1:
         names = " and ".join(gmsh.model.mesh.getElementProperties(t)[0] for t in types)
         raise InputError(
             f"mesh file {path!r} mixes {names} cells: a DOLFINx mesh has one cell type "
             "(mesh every surface with triangles, or recombine every one: Mesh.RecombineAll = 1)"
         )
+    name, _, order, *_ = gmsh.model.mesh.getElementProperties(types[0])
+    if order > 1:
+        raise InputError(
+            f"mesh file {path!r} has cells of order {order} ({name}): the layers are P1/Q1 on "
+            "straight-sided cells (write the mesh with Mesh.ElementOrder = 1)"
+        )
     nodes = [n for e in surfaces for n in gmsh.model.mesh.getElements(2, e)[2]]
-    plate = np.unique(np.concatenate(nodes)) if nodes else np.empty(0, dtype=np.uint64)
+    plate = np.unique(np.concatenate(nodes))
     for name, tag in tags.items():
         edges = [
             n

@@ -110,6 +110,22 @@ def halves_mesh(path: Path, *, mixed: bool) -> Path:
     return path
 
 
+def second_order_mesh(path: Path) -> Path:
+    """The unit plate of :func:`gmsh_mesh` with second-order (6-node) triangles."""
+    import gmsh
+
+    gmsh_mesh(path, dim=2, groups=("clamped", "loaded"))
+    gmsh.initialize(interruptible=False)
+    try:
+        gmsh.option.setNumber("General.Terminal", 0)
+        gmsh.open(str(path))
+        gmsh.model.mesh.setOrder(2)
+        gmsh.write(str(path))
+    finally:
+        gmsh.finalize()
+    return path
+
+
 def _junk(path: Path) -> Path:
     path.write_text("$MeshFormat\nnot a mesh\n")
     return path
@@ -271,6 +287,11 @@ BAD: dict[str, Bad] = {
         ("paper-slip", "--mesh", "{mesh}", "--quiet"),
         ("half.msh", "'loaded'", "off the cells"),
         mesh=lambda tmp: halves_mesh(tmp / "half.msh", mixed=False),
+    ),
+    "mesh-second-order": Bad(
+        ("paper-slip", "--mesh", "{mesh}", "--quiet"),
+        ("order2.msh", "order 2", "Triangle 6", "Mesh.ElementOrder = 1"),
+        mesh=lambda tmp: second_order_mesh(tmp / "order2.msh"),
     ),
     # output and invocation
     "unknown-petsc-option": Bad(
