@@ -127,11 +127,15 @@ class NewtonSolver:
         self.u.x.scatter_forward()
 
     def _F(self, snes: PETSc.SNES, x: PETSc.Vec, b: PETSc.Vec) -> None:
+        self._assemble_residual(self.L, x, b)
+
+    def _assemble_residual(self, form: fem.Form, x: PETSc.Vec, b: PETSc.Vec) -> None:
+        """``form`` at u = x into b, with the Dirichlet rows b = x − g."""
         t0 = time.perf_counter()
         self._copy_in(x)
         with b.localForm() as b_local:
             b_local.set(0.0)
-        fem_petsc.assemble_vector(b, self.L)
+        fem_petsc.assemble_vector(b, form)
         fem_petsc.apply_lifting(b, [self.a], bcs=[self.bcs], x0=[x], alpha=-1.0)
         b.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
         fem_petsc.set_bc(b, self.bcs, x, -1.0)
@@ -305,14 +309,18 @@ class PrimalDual:
         self.u_prev.x.array[:] = self.u.x.array
 
     def _chunks(self) -> list[np.ndarray]:
-        """The cells (owned and ghost, as a whole-mesh interpolation takes them) in pieces of at
-        most UPDATE_CHUNK: an interpolation packs the expression's coefficients (u, u_prev, λ,
-        p) of all its cells and evaluates them at once, temporaries several times λ's size that
-        a whole-mesh update adds to the peak memory of the solve (benchmarks/memory.md); each
-        cell's values are the same either way."""
-        cell_map = self.lam.function_space.mesh.topology.index_map(2)
-        cells = np.arange(cell_map.size_local + cell_map.num_ghosts, dtype=np.int32)
-        return np.array_split(cells, max(1, -(-cells.size // UPDATE_CHUNK)))
+        return cell_chunks(self.lam)
+
+
+def cell_chunks(lam: fem.Function) -> list[np.ndarray]:
+    """The cells of λ's mesh (owned and ghost, as a whole-mesh interpolation takes them) in
+    pieces of at most UPDATE_CHUNK: an interpolation packs the expression's coefficients (u,
+    u_prev, λ, p) of all its cells and evaluates them at once, temporaries several times λ's size
+    that a whole-mesh update adds to the peak memory of the solve (benchmarks/memory.md); each
+    cell's values are the same either way."""
+    cell_map = lam.function_space.mesh.topology.index_map(2)
+    cells = np.arange(cell_map.size_local + cell_map.num_ghosts, dtype=np.int32)
+    return np.array_split(cells, max(1, -(-cells.size // UPDATE_CHUNK)))
 
 
 def primal_dual(model: TwoLayerModel) -> PrimalDual:
