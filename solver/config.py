@@ -391,8 +391,11 @@ def validate(raw: dict[str, Any], *, source: str = "<string>") -> dict[str, Any]
     _check_stick_stiffness(data)
     # which friction law, quadrature and pressure coupling compose is the model's to say
     # (solver.model.refusal), when a run builds it
-    if plate["mesh_file"] and not Path(plate["mesh_file"]).is_file():
-        raise InputError(f"plate.mesh_file = {toml_value(plate['mesh_file'])}: file not found")
+    mesh = plate["mesh_file"]
+    if mesh and Path(mesh).is_dir():
+        raise InputError(f"plate.mesh_file = {toml_value(mesh)}: a folder, not a .msh file")
+    if mesh and not Path(mesh).is_file():
+        raise InputError(f"plate.mesh_file = {toml_value(mesh)}: file not found")
     drape = data["draping"]
     if drape["stroke"] > 0:
         _check_draping(drape, plate)

@@ -169,7 +169,10 @@ def plan(argv: list[str], *, environ: dict[str, str] | None = None) -> Plan:
             p.ro.append(toml_path)
         mesh = args.mesh if args.mesh is not None else _str(raw, "plate", "mesh_file")
         if mesh and Path(mesh).exists():
-            p.ro.append(check_path(mesh, "mesh file"))
+            path = check_path(mesh, "mesh file")
+            if path.is_dir():  # mounted read-only it would also hide the container's own /tmp
+                raise PlanError(f"mesh file {mesh!r} is a folder, not a .msh file")
+            p.ro.append(path)
         restart = getattr(args, "restart", None)
         if restart:
             p.ro.append(check_path(restart, "restart folder"))

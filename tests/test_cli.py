@@ -263,6 +263,11 @@ BAD: dict[str, Bad] = {
     "mesh-missing": Bad(
         ("paper-slip", "--mesh", "/nonexistent/plate.msh"), ("plate.mesh_file", "not found")
     ),
+    "mesh-is-a-folder": Bad(
+        ("paper-slip", "--mesh", "{mesh}"),
+        ("plate.mesh_file", "a folder, not a .msh file"),
+        mesh=lambda tmp: _folder(tmp / "meshes"),
+    ),
     "mesh-unreadable": Bad(
         ("paper-slip", "--mesh", "{mesh}"),
         ("junk.msh", "cannot be read"),

@@ -240,6 +240,13 @@ class BadPaths(Folder):
         self.assertIn("empty", line)
         self.assertEqual(os.listdir(self.tmp), [])  # not the default folder results/paper
 
+    def test_mesh_is_a_folder(self) -> None:
+        folder = self.tmp / "meshes"
+        folder.mkdir()
+        line = one_error_line(self, launch("run", "paper", "--mesh", str(folder)), 2)
+        self.assertIn("is a folder, not a .msh file", line)
+        self.assertEqual(os.listdir(folder), [])
+
     def test_comma_is_refused(self) -> None:
         line = one_error_line(self, launch("run", "paper", "--out", str(self.tmp / "a,b")), 2)
         self.assertIn("comma", line)
