@@ -44,6 +44,11 @@ SYSTEM_DIRS = (
 )  # fmt: skip
 
 
+# the container's own scratch folder (a tmpfs, where Open MPI keeps its session files): a
+# read-only mount there would hide it
+CONTAINER_TMP = Path("/tmp")
+
+
 class PlanError(Exception):
     """A path the launcher cannot give the container: the message is one line."""
 
@@ -170,12 +175,18 @@ def plan(argv: list[str], *, environ: dict[str, str] | None = None) -> Plan:
         mesh = args.mesh if args.mesh is not None else _str(raw, "plate", "mesh_file")
         if mesh and Path(mesh).exists():
             path = check_path(mesh, "mesh file")
-            if path.is_dir():  # mounted read-only it would also hide the container's own /tmp
+            if path.is_dir():
                 raise PlanError(f"mesh file {mesh!r} is a folder, not a .msh file")
             p.ro.append(path)
         restart = getattr(args, "restart", None)
         if restart:
-            p.ro.append(check_path(restart, "restart folder"))
+            path = check_path(restart, "restart folder")
+            if path == CONTAINER_TMP:
+                raise PlanError(
+                    f"restart folder {restart!r} is {CONTAINER_TMP} itself, which the container "
+                    "keeps for its own files: give the results folder below it"
+                )
+            p.ro.append(path)
         name = _str(raw, "case", "name") or ("custom" if toml_path else args.case)
         if args.out is not None:
             out = _output_folder(args.out)

@@ -247,6 +247,10 @@ class BadPaths(Folder):
         self.assertIn("is a folder, not a .msh file", line)
         self.assertEqual(os.listdir(folder), [])
 
+    def test_restart_from_tmp_itself(self) -> None:
+        line = one_error_line(self, launch("run", "paper", "--restart", "/tmp"), 2)
+        self.assertIn("below it", line)
+
     def test_comma_is_refused(self) -> None:
         line = one_error_line(self, launch("run", "paper", "--out", str(self.tmp / "a,b")), 2)
         self.assertIn("comma", line)
