@@ -9,6 +9,7 @@ mesh is built (or, for mesh files and PETSc options, before any result is writte
 from __future__ import annotations
 
 import re
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -53,14 +54,23 @@ def snapshot(folder: Path) -> dict[str, bytes]:
     return {str(p.relative_to(folder)): p.read_bytes() for p in folder.rglob("*") if p.is_file()}
 
 
-def gmsh_mesh(path: Path, *, dim: int, groups: tuple[str, ...]) -> Path:
-    """A small .msh: the unit plate (dim 2) or a box (dim 3), with the named boundary groups."""
+@contextmanager
+def gmsh_model(name: str):
+    """gmsh, quiet, with a new model ``name``; finalised however the block ends."""
     import gmsh
 
     gmsh.initialize(interruptible=False)
     try:
         gmsh.option.setNumber("General.Terminal", 0)
-        gmsh.model.add("bad")
+        gmsh.model.add(name)
+        yield gmsh
+    finally:
+        gmsh.finalize()
+
+
+def gmsh_mesh(path: Path, *, dim: int, groups: tuple[str, ...]) -> Path:
+    """A small .msh: the unit plate (dim 2) or a box (dim 3), with the named boundary groups."""
+    with gmsh_model("bad") as gmsh:
         if dim == 2:
             gmsh.model.occ.addRectangle(0, 0, 0, 10, 5)
         else:
@@ -73,8 +83,6 @@ def gmsh_mesh(path: Path, *, dim: int, groups: tuple[str, ...]) -> Path:
         gmsh.option.setNumber("Mesh.MeshSizeMax", 2.5)
         gmsh.model.mesh.generate(dim)
         gmsh.write(str(path))
-    finally:
-        gmsh.finalize()
     return path
 
 
@@ -82,12 +90,7 @@ def halves_mesh(path: Path, *, mixed: bool) -> Path:
     """The unit plate as two rectangles, left and right: triangles on the left and
     quadrilaterals on the right (``mixed``), or triangles only with the right half outside the
     physical surface and Γ₁ ("loaded") on its far edge."""
-    import gmsh
-
-    gmsh.initialize(interruptible=False)
-    try:
-        gmsh.option.setNumber("General.Terminal", 0)
-        gmsh.model.add("halves")
+    with gmsh_model("halves") as gmsh:
         left = gmsh.model.occ.addRectangle(0, 0, 0, 5, 5)
         right = gmsh.model.occ.addRectangle(5, 0, 0, 5, 5)
         gmsh.model.occ.fragment([(2, left)], [(2, right)])
@@ -105,24 +108,16 @@ def halves_mesh(path: Path, *, mixed: bool) -> Path:
         gmsh.option.setNumber("Mesh.MeshSizeMax", 2.5)
         gmsh.model.mesh.generate(2)
         gmsh.write(str(path))
-    finally:
-        gmsh.finalize()
     return path
 
 
 def second_order_mesh(path: Path) -> Path:
     """The unit plate of :func:`gmsh_mesh` with second-order (6-node) triangles."""
-    import gmsh
-
     gmsh_mesh(path, dim=2, groups=("clamped", "loaded"))
-    gmsh.initialize(interruptible=False)
-    try:
-        gmsh.option.setNumber("General.Terminal", 0)
+    with gmsh_model("order2") as gmsh:
         gmsh.open(str(path))
         gmsh.model.mesh.setOrder(2)
         gmsh.write(str(path))
-    finally:
-        gmsh.finalize()
     return path
 
 
