@@ -174,9 +174,17 @@ class Config:
 # --- loading ----------------------------------------------------------------------------------
 
 
+def shipped_name(text: str) -> bool:
+    """A bare word (no folder, no ``.toml``) that names a shipped case."""
+    return "/" not in text and not text.endswith(".toml") and text in known_cases()
+
+
 def load(name_or_path: str) -> Config:
     """Load a shipped case by name, or a TOML file by path, and validate it."""
     path = Path(name_or_path)
+    if shipped_name(name_or_path):  # a bare shipped name is that case, whatever is local
+        text = (resources.files("solver") / "cases" / f"{name_or_path}.toml").read_text()
+        return loads(text, source=f"case {name_or_path}")
     if name_or_path.endswith(".toml") or path.exists():
         if path.is_dir():
             raise InputError(f"configuration file {name_or_path!r} is a folder, not a TOML file")
