@@ -406,8 +406,53 @@ def write_json(data: dict[str, Any], path: Path) -> None:
 
 
 def _mesh(text: str) -> tuple[int, int]:
-    nx, ny = text.lower().split("x")
-    return int(nx), int(ny)
+    """``NXxNY`` as (nx, ny), both integers >= 1; ValueError otherwise."""
+    nx, ny = text.strip().lower().split("x")
+    nx_, ny_ = int(nx), int(ny)
+    if nx_ < 1 or ny_ < 1:
+        raise ValueError(f"mesh {text!r}: NX and NY must be >= 1")
+    return nx_, ny_
+
+
+def _ranks(text: str) -> list[int]:
+    """``1,2`` as [1, 2]: distinct integers >= 1; ValueError otherwise."""
+    ranks = [int(k) for k in text.split(",")]
+    if any(k < 1 for k in ranks) or len(set(ranks)) != len(ranks):
+        raise ValueError(f"ranks {text!r}")
+    return ranks
+
+
+def check_args(args: argparse.Namespace) -> str | None:
+    """What is wrong with the arguments of a benchmark (one line), or None: every value is
+    checked before anything is written."""
+    if not (math.isfinite(args.timeout) and args.timeout > 0):
+        return f"--timeout {args.timeout:g}: must be a finite number of seconds > 0"
+    if args.budget is not None and not (math.isfinite(args.budget) and args.budget > 0):
+        return f"--budget {args.budget:g}: must be a finite number of seconds > 0"
+    if args.runs is not None:
+        names = args.runs.split(",")
+        if not all(names) or any(r not in RUNS for r in names):
+            return f"--runs: known runs are {', '.join(RUNS)} (got {args.runs!r})"
+    for flag, value in (
+        ("--meshes", args.meshes),
+        ("--parallel-meshes", args.parallel_meshes),
+        ("--substitution", args.substitution),
+    ):
+        try:
+            [_mesh(m) for m in ([] if value is None else value.split(","))]
+        except ValueError:
+            return (
+                f"{flag}: meshes are NXxNY with NX, NY >= 1, comma-separated, e.g. 34x19,68x38 "
+                f"(got {value!r})"
+            )
+    try:
+        _ranks(args.ranks)
+    except ValueError:
+        return (
+            "--ranks: rank counts are distinct integers >= 1, comma-separated, e.g. 1,2 "
+            f"(got {args.ranks!r})"
+        )
+    return None
 
 
 def _cost(spec: dict[str, Any], ranks: int) -> float:
@@ -430,7 +475,7 @@ def make_plan(args: argparse.Namespace) -> list[tuple[dict[str, Any], int]]:
     names = {"direct": DIRECT_RUNS, "iterative": ITERATIVE_RUNS}.get(args.linear, everything)
     if args.runs:
         names = tuple(args.runs.split(","))
-    ranks_list = [int(k) for k in args.ranks.split(",")]
+    ranks_list = _ranks(args.ranks)
     parallel = [_mesh(m) for m in args.parallel_meshes.split(",")] if args.parallel_meshes else None
     plan = []
     for nx, ny in meshes:
@@ -454,12 +499,19 @@ def make_plan(args: argparse.Namespace) -> list[tuple[dict[str, Any], int]]:
 
 def _input_error(message: str) -> int:
     """Bad input: one line on stderr, exit status 2, nothing written."""
-    print(f"warpweft bench: error: {message}", file=sys.stderr)
+    print(f"warpweft: error: bench: {message}", file=sys.stderr)
     return 2
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse that reports bad usage in one line (exit 2), as the command line does."""
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        raise SystemExit(_input_error(message))
+
+
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="warpweft bench", description=__doc__.splitlines()[0])
+    ap = _Parser(prog="warpweft bench", description=__doc__.splitlines()[0])
     ap.add_argument(
         "--quick", action="store_true", help="the small meshes and the direct runs only"
     )
@@ -473,8 +525,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument(
         "--budget",
         type=float,
-        default=math.inf,
-        help="start no run after this many seconds (the rest are marked skipped)",
+        help="start no run after this many seconds (the rest are marked skipped; default: "
+        "no budget)",
     )
     ap.add_argument(
         "--linear",
@@ -499,24 +551,20 @@ def main(argv: list[str] | None = None) -> int:
         if MPI.COMM_WORLD.rank == 0:
             print("BENCH " + json.dumps(record), flush=True)
         return 0
-    if args.runs and any(r not in RUNS for r in args.runs.split(",")):
-        return _input_error(f"--runs: known runs are {', '.join(RUNS)} (got {args.runs!r})")
-    for flag, value in (
-        ("--meshes", args.meshes),
-        ("--parallel-meshes", args.parallel_meshes),
-        ("--substitution", args.substitution),
-    ):
-        try:
-            [_mesh(m) for m in (value.split(",") if value else [])]
-        except ValueError:
-            return _input_error(
-                f"{flag}: meshes are NXxNY, comma-separated, e.g. 34x19,68x38 (got {value!r})"
-            )
+    problem = check_args(args)
+    if problem is not None:
+        return _input_error(problem)
     quick_default = args.quick and args.out is None
     out = Path(args.out) if args.out else (HERE / "runs" if args.quick else HERE)
     stem, png = ("quick", "quick.png") if quick_default else ("results", "scaling.png")
-    out.mkdir(parents=True, exist_ok=True)
     plan = make_plan(args)
+    if not plan:
+        return _input_error(
+            "nothing to run: no mesh of --meshes is in --parallel-meshes, and --ranks has no 1"
+        )
+    if out.exists() and not out.is_dir():
+        return _input_error(f"--out {str(out)!r} is a file, not a folder")
+    out.mkdir(parents=True, exist_ok=True)
     data: dict[str, Any] = {
         "quick": args.quick,
         "started": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
@@ -536,7 +584,7 @@ def main(argv: list[str] | None = None) -> int:
     done_cost = 0.0
     for k, (spec, ranks) in enumerate(plan, start=1):
         where = f"run {k}/{len(plan)}: {spec['run']:>12} {spec['nx']}x{spec['ny']} on {ranks}"
-        if time.perf_counter() - start > args.budget:
+        if args.budget is not None and time.perf_counter() - start > args.budget:
             record = {**spec, "ranks": ranks, "skipped": f"over the budget of {args.budget:g} s"}
             data.setdefault("skipped", []).append(record)
             print(f"bench: {where}: skipped", flush=True)

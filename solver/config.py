@@ -9,8 +9,11 @@ from __future__ import annotations
 
 import copy
 import difflib
+import errno
 import json
 import math
+import os
+import stat
 import tomllib
 from dataclasses import dataclass
 from importlib import resources
@@ -20,7 +23,7 @@ from typing import Any
 import numpy as np
 
 from . import known_cases  # noqa: F401 (the shipped cases; config.known_cases for callers)
-from .materials import Layer, compliance, positive_definite
+from .materials import Layer, compliance, positive_definite, stiffness
 
 
 class InputError(ValueError):
@@ -32,6 +35,9 @@ class InputError(ValueError):
 
 POS = "> 0"
 NONNEG = ">= 0"
+ANGLE = "in [-360, 360]"  # degrees: one turn either way
+FRACTION = "in (0, 1]"
+TOLERANCE = "in (0, 1)"  # relative
 
 _LAYER = {
     "E1": ("float", None, POS),
@@ -59,7 +65,7 @@ SCHEMA: dict[str, Any] = {
     },
     "material": {
         "thickness": ("float", 0.7, POS),
-        "theta": ("float", 0.0, None),
+        "theta": ("float", 0.0, ANGLE),
         "layer1": _LAYER,
         "layer2": _LAYER,
     },
@@ -78,9 +84,9 @@ SCHEMA: dict[str, Any] = {
         "traction": ("list", [], None),
     },
     "solver": {
-        "outer_tol": ("float", 1e-5, POS),
+        "outer_tol": ("float", 1e-5, TOLERANCE),
         "max_outer": ("int", 30, ">= 1"),
-        "atol_factor": ("float", 1e-9, POS),
+        "atol_factor": ("float", 1e-9, TOLERANCE),
         # the solver of the reduced problem: "auto" is primal-dual Newton where it applies
         # (regularised friction at the Gauss points, outer pressure loop), Newton elsewhere;
         # "substitution" is the paper's eq. (25) (see benchmarks/README.md)
@@ -102,8 +108,8 @@ SCHEMA: dict[str, Any] = {
     # Forming (solver/forming.py): finite strains and quasi-static load steps when steps >= 1.
     "forming": {
         "steps": ("int", 0, ">= 0"),  # 0: the static problem of the paper
-        "min_step": ("float", 1e-3, "> 0"),  # smallest load-factor increment after cuts
-        "locking_angle": ("float", 50.0, "> 0"),  # degrees: warn and mark cells above it
+        "min_step": ("float", 1e-3, FRACTION),  # smallest load-factor increment after cuts
+        "locking_angle": ("float", 50.0, "in (0, 90]"),  # degrees: warn and mark cells above it
         "specimen": ("str", "plate", ("plate", "bias-extension")),
     },
     # Draping (solver/draping.py): the blank, centred on the punch axis, is formed over a
@@ -185,15 +191,19 @@ def load(name_or_path: str) -> Config:
     if shipped_name(name_or_path):  # a bare shipped name is that case, whatever is local
         text = (resources.files("solver") / "cases" / f"{name_or_path}.toml").read_text()
         return loads(text, source=f"case {name_or_path}")
-    if name_or_path.endswith(".toml") or path.exists():
-        if path.is_dir():
-            raise InputError(f"configuration file {name_or_path!r} is a folder, not a TOML file")
-        if not path.is_file():
-            raise InputError(f"configuration file {name_or_path!r} not found")
+    named = f"configuration file {name_or_path!r}"
+    if name_or_path.endswith(".toml") or os.path.lexists(path):  # a symlink loop too
+        problem = file_problem(path)
+        if problem == "a folder":
+            raise InputError(f"{named} is a folder, not a TOML file")
+        if problem == "not found":
+            raise InputError(f"{named} not found")
+        if problem is not None:
+            raise InputError(f"{named} is {problem}")
         try:
-            text = path.read_text()
+            text = read_text(path)
         except (OSError, UnicodeDecodeError) as err:
-            raise InputError(f"configuration file {name_or_path!r} cannot be read: {err}") from None
+            raise InputError(f"{named} cannot be read: {err}") from None
         source = str(path)
     else:
         if name_or_path not in known_cases():
@@ -204,6 +214,45 @@ def load(name_or_path: str) -> Config:
         text = (resources.files("solver") / "cases" / f"{name_or_path}.toml").read_text()
         source = f"case {name_or_path}"
     return loads(text, source=source)
+
+
+def file_problem(path: str | Path) -> str | None:
+    """Why ``path`` is not a regular file to read, as a phrase ("not found", "a folder", "a
+    symlink loop", "a dangling symlink to 'x'", "a named pipe, not a file", ...), or None.
+    Only stat is called: nothing is opened, so a named pipe cannot block."""
+    try:
+        mode = os.stat(path).st_mode
+    except OSError as err:
+        if err.errno == errno.ELOOP:
+            return "a symlink loop"
+        if err.errno == errno.ENAMETOOLONG:
+            return "a name too long for the file system"
+        if err.errno in (errno.ENOENT, errno.ENOTDIR):
+            if os.path.islink(path):
+                return f"a dangling symlink to {os.readlink(path)!r}"
+            return "not found"
+        return f"not accessible ({err.strerror})"
+    if stat.S_ISREG(mode):
+        return None
+    if stat.S_ISDIR(mode):
+        return "a folder"
+    if stat.S_ISFIFO(mode):
+        return "a named pipe, not a file"
+    if stat.S_ISSOCK(mode):
+        return "a socket, not a file"
+    if stat.S_ISCHR(mode) or stat.S_ISBLK(mode):
+        return "a device, not a file"
+    return "not a regular file"
+
+
+def read_text(path: str | Path) -> str:
+    """The text of the regular file ``path``, opened without blocking (a named pipe put in
+    its place after :func:`file_problem` raises OSError instead of waiting for a writer)."""
+    fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK | os.O_NOCTTY)
+    with os.fdopen(fd, "rb") as f:
+        if not stat.S_ISREG(os.fstat(fd).st_mode):
+            raise OSError(errno.EINVAL, "not a regular file")
+        return f.read().decode()
 
 
 def loads(text: str, *, source: str = "<string>") -> Config:
@@ -261,7 +310,11 @@ def _unknown_dotted(dotted: str) -> InputError:
 def _number(value: Any, key: str, kind: str) -> float | int:
     if isinstance(value, bool) or not isinstance(value, int | float):
         raise InputError(f"{key} = {toml_value(value)}: must be a number")
-    if not math.isfinite(value):
+    try:
+        finite = math.isfinite(value)
+    except OverflowError:  # a Python int beyond the floats (the API, not TOML)
+        finite = kind == "int"
+    if not finite:
         raise InputError(f"{key} = {toml_value(value)}: must be a finite number")
     if kind == "int":
         if isinstance(value, float) and not value.is_integer():
@@ -278,6 +331,14 @@ def _check(value: Any, key: str, check: Any) -> None:
             raise InputError(
                 f"{key} = {toml_value(value)}: must be one of {', '.join(map(toml_value, check))}"
             )
+        return
+    if check.startswith("in "):  # an interval: "in [a, b]", "in (a, b]", ...
+        interval = check[3:]
+        lo, hi = (float(b) for b in interval[1:-1].split(","))
+        above = value >= lo if interval[0] == "[" else value > lo
+        below = value <= hi if interval[-1] == "]" else value < hi
+        if not (above and below):
+            raise InputError(f"{key} = {toml_value(value)}: must be in {interval}")
         return
     op, bound = check.split()
     ok = {">": value > float(bound), ">=": value >= float(bound)}[op]
@@ -385,6 +446,13 @@ def validate(raw: dict[str, Any], *, source: str = "<string>") -> dict[str, Any]
                 "give no finite positive knock-down kappa"
             )
         _check_weave(layer, name, kappa)
+        with np.errstate(all="ignore"):  # absurd moduli overflow: inf, not an error
+            membrane = data["material"]["thickness"] * stiffness(mat)
+        if not np.all(np.isfinite(membrane)):
+            raise InputError(
+                f"material.{name}: the membrane stiffness (E1, E2, G12 times "
+                "material.thickness) overflows the floating-point range"
+            )
     plate = data["plate"]
     eps = data["contact"]["eps"]
     size = max(plate["length"], plate["width"])
@@ -397,13 +465,17 @@ def validate(raw: dict[str, Any], *, source: str = "<string>") -> dict[str, Any]
             "round-off of the displacements and eps^2 underflows"
         )
     _check_stick_stiffness(data)
+    _check_steps(data["forming"])
     # which friction law, quadrature and pressure coupling compose is the model's to say
     # (solver.model.refusal), when a run builds it
     mesh = plate["mesh_file"]
-    if mesh and Path(mesh).is_dir():
+    problem = file_problem(mesh) if mesh else None
+    if problem == "a folder":
         raise InputError(f"plate.mesh_file = {toml_value(mesh)}: a folder, not a .msh file")
-    if mesh and not Path(mesh).is_file():
+    if problem == "not found":
         raise InputError(f"plate.mesh_file = {toml_value(mesh)}: file not found")
+    if problem is not None:
+        raise InputError(f"plate.mesh_file = {toml_value(mesh)}: {problem}")
     drape = data["draping"]
     if drape["stroke"] > 0:
         _check_draping(drape, plate)
@@ -471,6 +543,19 @@ def _check_weave(layer: dict[str, Any], name: str, kappa: float) -> None:
         raise InputError(
             f"{where}: the waviness data give kappa = {kappa:.6g} > 1, no knock-down "
             "(eq. 3 needs E/G12 > 2(1 + fibre_poisson)); set kappa directly"
+        )
+
+
+def _check_steps(forming: dict[str, Any]) -> None:
+    """The nominal increment 1/steps of a stepped run must not be below forming.min_step (the
+    smallest increment the step cuts may reach)."""
+    steps, min_step = forming["steps"], forming["min_step"]
+    if steps >= 1 and 1.0 / steps < min_step * (1 - 1e-12):
+        most = math.floor(1.0 / min_step * (1 + 1e-12))
+        raise InputError(
+            f"forming.steps = {steps}: its increment 1/{steps} = {1.0 / steps:.3g} is below "
+            f"forming.min_step = {min_step:g}; take at most {most} steps or lower "
+            "forming.min_step"
         )
 
 

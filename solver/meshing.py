@@ -16,7 +16,7 @@ import numpy as np
 from mpi4py import MPI
 
 from . import compat
-from .config import BOUNDARIES, InputError
+from .config import BOUNDARIES, InputError, file_problem
 
 REQUIRED = ("clamped", "loaded")
 # Bytes per cell of a two-layer Q1 solve with MUMPS: measured peak RSS 460 MiB at 200 x 100
@@ -171,8 +171,9 @@ def _generate(gmsh, length: float, width: float, nx: int, ny: int, cell: str) ->
 
 
 def _read(gmsh, path: str) -> dict[str, int]:
-    if not Path(path).is_file():
-        raise InputError(f"mesh file {path!r} not found")
+    problem = file_problem(path)  # stat only: gmsh would block opening a named pipe
+    if problem is not None:
+        raise InputError(f"mesh file {path!r} {'' if problem == 'not found' else 'is '}{problem}")
     try:
         gmsh.open(path)
     except Exception as err:  # gmsh raises a bare Exception with its own message

@@ -445,17 +445,29 @@ def run_steps(
         if on_step is not None:
             on_step(model, k)
 
-    def on_accept(record: dict[str, Any], state: dict[str, Any]) -> None:
-        if series is not None:
+    def on_solved(record: dict[str, Any]) -> None:
+        if series is not None:  # before accept_step: the step's increments are still there
             series(model, steps.series_time(record))
+
+    saver = None
+    if out is not None and steps.restartable:  # appends each step: a cost independent of N
+        saver = restarts.Writer(out.path / results.RESTART_DIR, cfg)
+
+    def on_accept(record: dict[str, Any], state: dict[str, Any]) -> None:
         steps.accepted(record, snapshots=out is not None)
-        if out is not None and steps.restartable:
-            restarts.save(out.path / results.RESTART_DIR, model, cfg, state, steps.shots)
+        if saver is not None:
+            saver.save(model, state, steps.shots)
             restarts.stop_hook(len(state["steps"]))
 
     try:
         result = solve_steps(
-            steps, newton=newton, log=log, on_outer=on_outer, on_accept=on_accept, resume=resume
+            steps,
+            newton=newton,
+            log=log,
+            on_outer=on_outer,
+            on_solved=on_solved,
+            on_accept=on_accept,
+            resume=resume,
         )
         check()
     except KeyboardInterrupt:
@@ -507,6 +519,7 @@ def solve_steps(
     log: Callable[[str], None] = print,
     on_outer: Callable[[int], None] | None = None,
     on_accept: Callable[[dict[str, Any], dict[str, Any]], None] | None = None,
+    on_solved: Callable[[dict[str, Any]], None] | None = None,
     resume: dict[str, Any] | None = None,
 ) -> RunResult:
     """Raise the load factor from 0 to 1 in ``forming.steps`` increments, cutting on failure.
@@ -519,6 +532,8 @@ def solve_steps(
 
     ``steps`` measures each accepted step (its record) and writes its progress line.
     ``on_outer(k)`` is called after each outer step k (numbered through all the steps);
+    ``on_solved(record)`` after each converged step, before the model accepts it (u_n is still
+    the last step's: the time series, whose ``slip_increment`` is ū − ū_n);
     ``on_accept(record, state)`` after each accepted step, with the driver's state; ``resume``:
     such a state, with the model's fields already restored: continue from there.  ``newton``:
     the solver to use (its owner destroys it); by default one with the case's PETSc options
@@ -598,6 +613,8 @@ def solve_steps(
             }
             record["time_s"] = time.perf_counter() - t0
             result.steps.append(record)
+            if on_solved is not None:
+                on_solved(record)
             model.accept_step()
             p_saved[:] = model.p.x.array
             dt_prev = dt

@@ -62,8 +62,11 @@ def stopped(tmp_path_factory) -> Path:
     """A run folder left by a run stopped by SIGTERM after its second step."""
     out = tmp_path_factory.mktemp("stopped") / "run"
     stopped_after(2, out)
-    state = json.loads((out / results.RESTART_DIR / restart.STATE_FILE).read_text())
-    assert len(state["state"]["steps"]) == 2
+    folder = out / results.RESTART_DIR
+    state = json.loads((folder / restart.STATE_FILE).read_text())
+    assert state["counts"]["steps"] == 2 and state["fields"] == "fields-000002.bp"
+    assert len((folder / restart.STEPS_FILE).read_text().splitlines()) == 2
+    assert [p.name for p in folder.glob("fields-*")] == ["fields-000002.bp"]  # the older gone
     return out
 
 
