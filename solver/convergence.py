@@ -534,46 +534,86 @@ def report(record: dict[str, Any]) -> list[str]:
 
 # --- the picture ---------------------------------------------------------------------------------
 
+# each quantity of the picture: (words, unit, scale); fractions are drawn in %
+PLOT_LABELS = {
+    "reaction_right_x": ("reaction Rₓ at x = L", "N", 1.0),
+    "friction_dissipation": ("frictional dissipation", "N mm", 1.0),
+    "slip_area_fraction": ("slip area, |u¹ − u²| ≥ ε", "%", 100.0),
+    "clear_slip_area_fraction": ("slip area, |u¹ − u²| ≥ 10 ε", "%", 100.0),
+    "active_area_fraction": (r"active area, $|\sigma^*_T| \geq (1 - \delta)(\mu p)^*$", "%", 100.0),
+    "max_slip": ("largest slip max |u¹ − u²|", "mm", 1.0),
+    "slip_band_width_mm": ("slip band at the free edges", "mm", 1.0),
+    "force": ("pull force F", "N", 1.0),
+    "central_shear_angle_deg": ("central shear angle", "deg", 1.0),
+    "max_shear_angle_deg": ("largest shear angle", "deg", 1.0),
+    "slip_fraction": ("slip area of the step", "%", 100.0),
+}
+
 
 def plot(record: dict[str, Any], path: Path) -> None:
     """Each quantity against h (or, for the load-step study, against Δt), with the extrapolated
-    value and its error estimate where the levels are asymptotic."""
-    from .figures import _finish, _pyplot
+    value and its error estimate where the levels are asymptotic; fractions in %, the levels'
+    meshes (or step counts) on the top axis, one legend for every mark.
 
-    plt = _pyplot()
-    qs = record["quantities"]
+    Args:
+        record: a convergence record (convergence.json).
+        path: the PNG to write.
+    """
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import Patch
+
+    from .figures import finish, pyplot
+    from .figures.style import log_ticks
+
+    plt = pyplot()
     steps = "steps_levels" in record
     rows = record["steps_levels"] if steps else record["levels"]
-    fig, axes = plt.subplots(2, (len(qs) + 1) // 2, figsize=(15, 8), dpi=110, squeeze=False)
+    qs = list(record["quantities"])
+    if (
+        not steps
+        and "active_area_fraction" not in qs
+        and all("active_area_fraction" in row for row in rows)
+    ):
+        qs.append("active_area_fraction")  # the slip measure that converges
+    ncols = (len(qs) + 2) // 2  # room for the legend in a panel of its own
+    fig, axes = plt.subplots(2, ncols, figsize=(3.9 * ncols, 8.4), dpi=110, squeeze=False)
     x = np.array([row["dt"] if steps else row["h_mm"] for row in rows])
+    names = [f"{row['steps']}" if steps else f"{row['nx']}×{row['ny']}" for row in rows]
+    colour, band = "#1f77b4", "#d62728"
     for q, ax in zip(qs, axes.ravel(), strict=False):
-        values = np.array([row[q] for row in rows])
-        ax.semilogx(x, values, "o-", color="#1f77b4", label="load steps" if steps else "meshes")
-        e = record["extrapolated"][q]
-        if e["asymptotic"]:
-            ax.axhline(e["value"], color="#d62728", linestyle="--", label="Richardson")
-            ax.axhspan(
-                e["value"] - e["error_estimate"],
-                e["value"] + e["error_estimate"],
-                color="#d62728",
-                alpha=0.15,
-            )
+        words, unit, scale = PLOT_LABELS.get(q, (q, UNITS.get(q, ""), 1.0))
+        values = scale * np.array([row[q] for row in rows])
+        ax.semilogx(x, values, "o-", color=colour)
+        e = record["extrapolated"].get(q)
+        if e is not None and e["asymptotic"]:
+            value, error = scale * e["value"], scale * e["error_estimate"]
+            ax.axhline(value, color=band, linestyle="--")
+            ax.axhspan(value - error, value + error, color=band, alpha=0.15)
             p = record["observed_order"][q]
-            title = f"{q} (order {p:.2f})" if p is not None else f"{q} (unchanged)"
+            title = f"observed order {p:.2f}" if p is not None else "unchanged"
         else:
-            title = f"{q}: not asymptotic"
-        for row, xv, value in zip(rows, x, values, strict=True):
-            label = f"{row['steps']}" if steps else f"{row['nx']}×{row['ny']}"
-            ax.annotate(label, (xv, value), fontsize=7)
+            title = "not asymptotic" if e is not None else "not extrapolated"
         ax.set_title(title, fontsize=10)
-        ax.set_xlabel("load increment Δt" if steps else "h [mm]")
-        unit = UNITS[q]
-        ax.set_ylabel(f"{q} [{unit}]" if unit else q)
+        ax.set_xlabel("load increment Δt [-]" if steps else "element size h [mm]")
+        ax.set_ylabel(f"{words} [{unit}]" if unit else words)
+        ax.ticklabel_format(axis="y", style="plain", useOffset=False)
         ax.invert_xaxis()
-        ax.grid(True, which="both", alpha=0.3)
-        ax.legend(fontsize=8)
-    for ax in axes.ravel()[len(qs) :]:
-        ax.set_visible(False)
+        log_ticks(ax, x, fmt="%.3g")
+        ax.tick_params(axis="x", labelsize=8)
+        top = ax.secondary_xaxis("top")
+        top.set_xticks(x, labels=names, fontsize=7)
+        top.minorticks_off()
+        top.set_xlabel("load steps" if steps else "mesh", fontsize=8)
+        ax.grid(True, which="major", alpha=0.3)
+    free = axes.ravel()[len(qs) :]
+    for ax in free:
+        ax.set_axis_off()
+    handles = [
+        Line2D([], [], color=colour, marker="o", label="load-step levels" if steps else "meshes"),
+        Line2D([], [], color=band, linestyle="--", label="Richardson extrapolation"),
+        Patch(color=band, alpha=0.15, label="its error estimate"),
+    ]
+    free[0].legend(handles=handles, loc="center", fontsize=10, frameon=False)
     if steps:
         title = (
             f"Load-step convergence of {record['case']} on {record['nx']} × {record['ny']} "
@@ -582,4 +622,4 @@ def plot(record: dict[str, Any], path: Path) -> None:
     else:
         title = f"Mesh convergence of {record['case']} (h halved per level)"
     fig.suptitle(title)
-    _finish(fig, path)
+    finish(fig, path)
