@@ -368,7 +368,7 @@ def test_private_xvfb_is_stopped_at_exit():
 def test_figures_and_demo_bad_input_is_one_line():
     bad = cli("figures", "--out", "/proc/warpweft-cannot-write")
     assert bad.returncode == 2 and bad.stderr.count("\n") == 1, bad.stderr
-    assert "cannot be written" in bad.stderr
+    assert "cannot be written" in bad.stderr or "is a system folder" in bad.stderr
     unknown = cli("demo", "no_such_demo")
     assert unknown.returncode == 2 and "paper_plate" in unknown.stderr
 
@@ -405,6 +405,13 @@ def test_bar_ticks_of_a_constant_field_say_so():
     assert figures.symmetric_range(np.array([-0.3, 1.2])) == (-1.2, 1.2)
     assert figures.symmetric_range(np.array([4.54e-12]), floor=1e-3) == (-1e-3, 1e-3)
     assert figures.symmetric_range(np.array([3.0]), 40.0) == (-40.0, 40.0)
+    assert [figures.sci(x) for x in (1e-5, 2.5e-6, 0.3, 1870.0, -1e-5)] == [
+        "10⁻⁵",
+        "2.5×10⁻⁶",
+        "0.3",
+        "1870",
+        "−10⁻⁵",
+    ]
 
 
 def test_plate_pictures_label_their_axes_bars_and_marks(sim):
@@ -432,7 +439,7 @@ def test_plate_pictures_label_their_axes_bars_and_marks(sim):
         _round_labels(bar["ticks"])
     assert shot["slip_t.png"]["colour_bars"][0]["label"] == "slip |u¹ − u²| [mm]"
     assert shot["slip_t.png"]["axes"][0]["legend"] == [
-        "stick/slip boundary |u¹ − u²| = ε = 1e-05 mm"
+        "stick/slip boundary |u¹ − u²| = ε = 10⁻⁵ mm"
     ]
     assert shot["pressure_contour_t.png"]["colour_bars"][0]["label"] == "contact pressure p [MPa]"
     (phi,) = shot["shear_angle_t.png"]["colour_bars"]

@@ -77,6 +77,7 @@ from .style import (
     pyplot,
     recording,
     round_ticks,
+    sci,
     symmetric_range,
 )
 from .xserver import display, offscreen
@@ -150,6 +151,7 @@ __all__ = [
     "render_run_summary",
     "round_ticks",
     "run_summary",
+    "sci",
     "shear_angle_picture",
     "slip_picture",
     "symmetric_range",

@@ -277,6 +277,7 @@ def mould_picture(
     grid = scene.cell_grid(shot["points"], shot["cells"])
     grid.cell_data["gamma"] = values
     pl = scene.plotter()
+    pl.enable_depth_peeling()  # translucent tools in front of and behind the blank
     pl.add_mesh(
         grid,
         scalars="gamma",
@@ -287,14 +288,15 @@ def mould_picture(
         line_width=0.2,
         scalar_bar_args=scene.bar_args(FORMED_FIGURES["gamma"][1]),
     )
-    shades = {"punch": ("#7f8c8d", 0.35), "die": ("#95a5a6", 0.18), "holder": ("#95a5a6", 0.18)}
+    shades = {"punch": ("#5d6d7e", 0.35), "die": ("#95a5a6", 0.15), "holder": ("#95a5a6", 0.15)}
     names = []
+    size = float(np.ptp(grid.points, axis=0).max())
+    lift = {"die": 0.004 * size, "holder": -0.004 * size}  # off the flat flange: no z-fighting
     for tool in tools:
         faces = np.asarray(tool["faces"], dtype=np.int64)
-        mesh = pv.PolyData(
-            np.asarray(tool["points"], dtype=float),
-            np.hstack([np.full((len(faces), 1), 3), faces]).ravel(),
-        )
+        points = np.array(tool["points"], dtype=float)
+        points[:, 2] += lift.get(tool["name"], 0.0)
+        mesh = pv.PolyData(points, np.hstack([np.full((len(faces), 1), 3), faces]).ravel())
         colour, opacity = shades.get(tool["name"], ("#95a5a6", 0.25))
         pl.add_mesh(mesh, color=colour, opacity=opacity, smooth_shading=True)
         names.append(tool["name"])
@@ -352,14 +354,15 @@ def hemisphere_tools(
         die_entry_radius: r_d [mm], the rounding of the die's and the holder's inner edge.
         extent: the rings' outer radius [mm] (about the blank's half size).
         holder_gap: the holder's face at z = −holder_gap [mm].
-        thickness: the rings' height and the punch shaft's length [mm] (default R_p / 2).
+        thickness: the rings' height above the rounded edge and the punch shaft's length
+            [mm] (default max(2 r_d, R_p / 10)).
         segments: points around the axis.
 
     Returns:
         [punch, die, holder], each ``{"name", "points", "faces"}``.
     """
     rp, rd, r_e = punch_radius, die_opening_radius, die_entry_radius
-    t = 0.5 * rp if thickness is None else thickness
+    t = max(2.0 * r_e, 0.1 * rp) if thickness is None else thickness
     zc = stroke - rp
     a = np.linspace(0.0, 0.5 * np.pi, 24)
     punch = np.vstack(

@@ -245,8 +245,7 @@ def pressure_contour_picture(data: Gathered, path: Path, *, case: str) -> tuple[
         lo=lo,
         hi=hi,
         n=8,
-        ax=ax,
-        shrink=0.8,
+        cax=_bar_axes(ax),
     )
     style.finish(fig, path)
     return lo, hi
@@ -269,7 +268,14 @@ def _plan_axes(ax) -> None:
     ax.set_ylabel("x₂ [mm]")
 
 
-def _slip_panel(fig, ax, data: Gathered, *, shrink: float = 0.8) -> str:
+def _bar_axes(ax):
+    """An axes for the colour bar at the right of ``ax``, exactly as high."""
+    from mpl_toolkits.axes_grid1 import make_axes_locatable
+
+    return make_axes_locatable(ax).append_axes("right", size="2.5%", pad=0.2)
+
+
+def _slip_panel(fig, ax, data: Gathered) -> str:
     """|u¹ − u²| at the nodes on ``ax`` (interpolated in each triangle), the cells' edges, the
     stick/slip boundary |u¹ − u²| = ε with a legend entry, and a colour bar; returns what the
     boundary line says (or why there is none)."""
@@ -289,7 +295,7 @@ def _slip_panel(fig, ax, data: Gathered, *, shrink: float = 0.8) -> str:
     )
     if lo < data.eps <= hi:
         ax.tricontour(t, slip, levels=[data.eps], colors="#00e5ff", linewidths=2.0)
-        note = f"stick/slip boundary |u¹ − u²| = ε = {data.eps:g} mm"
+        note = f"stick/slip boundary |u¹ − u²| = ε = {style.sci(data.eps)} mm"
         ax.legend(
             handles=[Line2D([], [], color="#00e5ff", linewidth=2.0, label=note)],
             loc="upper center",
@@ -299,15 +305,15 @@ def _slip_panel(fig, ax, data: Gathered, *, shrink: float = 0.8) -> str:
         )
     else:
         where = "everywhere" if hi < data.eps else "nowhere"
-        note = f"|u¹ − u²| < ε = {data.eps:g} mm {where}: no stick/slip boundary"
+        note = f"|u¹ − u²| < ε = {style.sci(data.eps)} mm {where}: no stick/slip boundary"
         ax.text(0.0, -0.16, note, transform=ax.transAxes, fontsize=9, va="top")
     ax.plot(*_outline(data), color="black", linewidth=1)
     _plan_axes(ax)
-    style.colour_bar(fig, mappable, label=SLIP_LABEL, lo=lo, hi=hi, n=6, ax=ax, shrink=shrink)
+    style.colour_bar(fig, mappable, label=SLIP_LABEL, lo=lo, hi=hi, n=6, cax=_bar_axes(ax))
     return note
 
 
-def _pressure_panel(fig, ax, data: Gathered, *, shrink: float = 0.8) -> None:
+def _pressure_panel(fig, ax, data: Gathered) -> None:
     """p per cell on ``ax`` (DG0: one colour per cell) with a colour bar."""
     from matplotlib.collections import PolyCollection
 
@@ -321,9 +327,11 @@ def _pressure_panel(fig, ax, data: Gathered, *, shrink: float = 0.8) -> None:
     )
     cells.set_clim(*scene.clim(lo, hi))
     ax.add_collection(cells)
-    ax.autoscale_view()
+    (x0, y0), (x1, y1) = data.points.min(axis=0), data.points.max(axis=0)
+    ax.set_xlim(x0, x1)
+    ax.set_ylim(y0, y1)
     _plan_axes(ax)
-    style.colour_bar(fig, cells, label=PRESSURE_LABEL, lo=lo, hi=hi, n=6, ax=ax, shrink=shrink)
+    style.colour_bar(fig, cells, label=PRESSURE_LABEL, lo=lo, hi=hi, n=6, cax=_bar_axes(ax))
 
 
 def slip_picture(data: Gathered, path: Path, *, case: str) -> tuple[float, float]:
@@ -377,8 +385,8 @@ def shear_angle_picture(data: Gathered, path: Path, *, case: str) -> tuple[float
     scene.add_text(pl, "Shear angle φ between warp and weft  " + scene.case_title(data, case))
     scene.add_text(
         pl,
-        f"φ = 90° − ∠(F¹a₁, F²a₂), per cell, on the mean deformed plate (true scale); "
-        f"red: the yarns close up (φ > 0), blue: they open (φ < 0)\n"
+        "φ = 90° − ∠(F¹a₁, F²a₂), per cell, on the mean deformed plate (true scale)\n"
+        "red: the yarns close up (φ > 0), blue: they open (φ < 0), white: φ = 0\n"
         f"φ from {lo:.4g}° to {hi:.4g}°",
         position="lower_left",
         size=12,
@@ -476,7 +484,7 @@ def adapted_mesh_picture(data: Gathered, path: Path, *, case: str) -> None:
         boundary = grid.contour(isosurfaces=[data.eps], scalars="slip")
         boundary.points[:, 2] = 0.02
         pl.add_mesh(boundary, color="#00b8d4", line_width=4)
-        note = f"cyan line: the stick/slip boundary |u¹ − u²| = ε = {data.eps:g} mm"
+        note = f"cyan line: the stick/slip boundary |u¹ − u²| = ε = {style.sci(data.eps)} mm"
     else:
         note = "no stick/slip boundary (|u¹ − u²| on one side of ε everywhere)"
     scene.add_text(
@@ -510,13 +518,13 @@ def run_summary(data: Gathered, path: Path, *, case: str) -> None:
     fig, (a, b) = plt.subplots(
         2 if wide else 1, 1 if wide else 2, figsize=(9.5, 10) if wide else (14, 6.5), dpi=130
     )
-    _slip_panel(fig, a, data, shrink=0.9)
+    _slip_panel(fig, a, data)
     hi = float(data.slip.max())
     a.set_title(
         f"Slip |u¹ − u²|: max {hi:.4g} mm, slip area {100 * data.slip_area:.2f} % of the plate",
         fontsize=11,
     )
-    _pressure_panel(fig, b, data, shrink=0.9)
+    _pressure_panel(fig, b, data)
     b.set_title(
         f"Contact pressure p (per cell): {data.p.min():.6g} to {data.p.max():.6g} MPa", fontsize=11
     )

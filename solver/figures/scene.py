@@ -244,5 +244,6 @@ def case_title(data: Gathered, case: str) -> str:
         case: the case's name.
     """
     return (
-        f"θ = {data.theta:g}°, η = {data.eta:g} MPa, μ = {data.mu:g}, ε = {data.eps:g} mm  ({case})"
+        f"θ = {data.theta:g}°, η = {data.eta:g} MPa, μ = {data.mu:g}, "
+        f"ε = {style.sci(data.eps)} mm  ({case})"
     )

@@ -43,6 +43,7 @@ __all__ = [
     "record",
     "recording",
     "round_ticks",
+    "sci",
     "symmetric_range",
 ]
 
@@ -89,6 +90,27 @@ def round_ticks(lo: float, hi: float, *, n: int = 6) -> tuple[np.ndarray, str]:
     if largest == 0 or 1e-4 <= largest < 1e5:  # as many decimals as the step has
         return ticks, f"%.{max(0, -power)}f"
     return ticks, f"%.{max(0, int(np.floor(np.log10(largest) + 1e-9)) - power)}e"
+
+
+_SUPERSCRIPT = str.maketrans("-0123456789", "⁻⁰¹²³⁴⁵⁶⁷⁸⁹")
+
+
+def sci(x: float, digits: int = 3) -> str:
+    """``x`` for a text: as ``%g`` between 10⁻³ and 10⁵, else ``1.5×10⁻⁵`` (``10⁻⁵`` for a
+    power of ten), with Unicode superscripts.
+
+    Args:
+        x: the number.
+        digits: significant digits of the mantissa in scientific notation.
+    """
+    if x == 0 or 1e-3 <= abs(x) < 1e5:
+        return f"{x:g}"
+    mantissa, exponent = f"{x:.{digits - 1}e}".split("e")
+    mantissa = mantissa.rstrip("0").rstrip(".")
+    power = "10" + str(int(exponent)).translate(_SUPERSCRIPT)
+    if mantissa in ("1", "-1"):
+        return power if mantissa == "1" else "−" + power
+    return f"{mantissa}×{power}"
 
 
 def near_constant(lo: float, hi: float) -> bool:
