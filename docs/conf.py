@@ -7,10 +7,15 @@ The pages are the Markdown files of this folder; the demos are ``demos/*.py``, j
 "light" scripts as DOLFINx writes its demos, copied into ``docs/demos/`` (generated, not
 committed) and read by myst-nb through jupytext.  They are not executed here: the tests run
 them (tests/test_demos.py), and their output depends on the mesh.
+
+MathJax is Debian's (libjs-mathjax, in docker/packages.txt), copied into the built site's
+``_static/mathjax`` at the end of each build, so that the maths renders offline, from any
+folder the site is copied to; no page loads anything from the network.
 """
 
 from __future__ import annotations
 
+import shutil
 import sys
 from pathlib import Path
 
@@ -54,6 +59,7 @@ extensions = [
     "myst_nb",  # MyST Markdown pages and jupytext notebooks (it loads myst_parser itself)
     "sphinx.ext.autodoc",
     "sphinx.ext.autosummary",
+    "sphinx.ext.napoleon",  # the docstrings' Args: / Returns: sections (Google style)
     "sphinx.ext.mathjax",
     "sphinx_copybutton",
     "warpweft_docs",  # docs/_ext: the command-line help, generated from solver.cli
@@ -70,11 +76,49 @@ myst_enable_extensions = ["dollarmath", "amsmath", "colon_fence", "deflist"]
 myst_heading_anchors = 3
 myst_dmath_double_inline = True
 
+napoleon_google_docstring = True
+napoleon_numpy_docstring = False
+
 autosummary_generate = True
 autodoc_default_options = {"members": True, "show-inheritance": True}
 autodoc_member_order = "bysource"
 autodoc_typehints = "description"
 autodoc_preserve_defaults = True
+
+# MathJax 2 of Debian's libjs-mathjax, shipped with the site (see copy_mathjax); where it is not
+# installed, Sphinx's default (a CDN) is left, and the docs test says so
+MATHJAX = Path("/usr/share/javascript/mathjax")
+MATHJAX_PARTS = ("MathJax.js", "config/TeX-AMS_CHTML.js", "extensions", "jax/input/TeX", "jax/output/CommonHTML",
+                 "jax/element", "fonts/HTML-CSS/TeX/woff")
+if (MATHJAX / "MathJax.js").is_file():
+    mathjax_path = "mathjax/MathJax.js?config=TeX-AMS_CHTML"  # relative: _static/mathjax/
+    mathjax2_config = {
+        "tex2jax": {"inlineMath": [["\\(", "\\)"]], "displayMath": [["\\[", "\\]"]]},
+        "CommonHTML": {"linebreaks": {"automatic": False}},
+        "menuSettings": {"zoom": "None"},
+        "showMathMenu": False,
+    }
+    myst_update_mathjax = False  # myst-parser's override is a MathJax 3 configuration
+
+
+def copy_mathjax(app, exception) -> None:
+    """Copy the parts of MathJax that TeX-AMS_CHTML loads into the site's _static/mathjax
+    (symbolic links resolved: Debian links the fonts from fonts-mathjax)."""
+    if exception is not None or app.builder.format != "html" or "mathjax_path" not in globals():
+        return
+    target = Path(app.outdir) / "_static" / "mathjax"
+    for part in MATHJAX_PARTS:
+        source = MATHJAX / part
+        if source.is_dir():
+            shutil.copytree(source, target / part, dirs_exist_ok=True)
+        elif source.is_file():
+            (target / part).parent.mkdir(parents=True, exist_ok=True)
+            shutil.copy2(source, target / part)
+
+
+def setup(app):
+    app.connect("build-finished", copy_mathjax)
+
 
 html_theme = "furo"
 html_title = f"warpweft {release}"

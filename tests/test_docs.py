@@ -1,9 +1,13 @@
-"""The documentation: the site builds with warnings as errors, and what it (and the help
-strings, and the package docstring) say about the code matches the code."""
+"""The documentation: the site builds with warnings as errors, in four kinds of pages, each
+short, with its maths rendered offline; and what it (and the help strings, and the package
+docstring) say about the code matches the code."""
 
 from __future__ import annotations
 
+import html
 import re
+import shutil
+import subprocess
 from pathlib import Path
 
 import pytest
@@ -12,7 +16,14 @@ from conftest import ROOT, cli
 from solver import config
 
 pytestmark = pytest.mark.serial_only
-MODULES = sorted(p.stem for p in (ROOT / "solver").glob("*.py") if not p.stem.startswith("_"))
+# the package's modules: its files and its subpackages
+MODULES = sorted(
+    [p.stem for p in (ROOT / "solver").glob("*.py") if not p.stem.startswith("_")]
+    + [p.parent.name for p in (ROOT / "solver").glob("*/__init__.py")]
+)
+PAGES = sorted(p.stem for p in (ROOT / "docs").glob("*.md"))
+KINDS = ("Tutorials", "How-to guides", "Reference", "Explanation")
+MAX_WORDS = 2500
 
 
 @pytest.fixture(scope="module")
@@ -94,3 +105,132 @@ def test_docs_bad_output_folder_is_one_line() -> None:
     done = cli("docs", "--out", "/proc/warpweft-cannot-write")
     assert done.returncode == 2
     assert done.stderr.count("\n") == 1 and "cannot be written" in done.stderr
+
+
+def toctrees() -> dict[str, list[str]]:
+    """The index's toctrees: {caption: [entries]}."""
+    index = (ROOT / "docs" / "index.md").read_text()
+    trees = {}
+    for body in re.findall(r"```\{toctree\}\n(.*?)```", index, re.S):
+        caption = re.search(r"^:caption: (.+)$", body, re.M).group(1)
+        trees[caption] = [
+            line.strip() for line in body.splitlines() if line.strip() and not line.startswith(":")
+        ]
+    return trees
+
+
+def test_every_page_is_of_one_kind() -> None:
+    """Tutorials, how-to guides, reference, explanation: each page in exactly one of them."""
+    trees = toctrees()
+    assert set(KINDS) <= set(trees), trees.keys()
+    listed = [page for kind in KINDS for page in trees[kind]]
+    assert sorted(listed) == sorted(set(listed)), "a page in two kinds"
+    assert sorted(listed) == [p for p in PAGES if p != "index"]
+
+
+def prose_words(page: Path) -> int:
+    """The words a reader reads on a built page: its article's text, code blocks left out."""
+    text = page.read_text()
+    article = re.search(r"<article\b.*?</article>", text, re.S)
+    text = article.group(0) if article else text
+    text = re.sub(r"<(script|style|pre)\b.*?</\1>", " ", text, flags=re.S)
+    text = html.unescape(re.sub(r"<[^>]+>", " ", text))
+    return sum(1 for word in text.split() if re.search(r"\w", word))
+
+
+def test_every_page_is_short(site: Path) -> None:
+    pages = [site / f"{p}.html" for p in PAGES]
+    pages += [site / "demos" / f"{d.stem}.html" for d in (ROOT / "demos").glob("[!_]*.py")]
+    counts = {page.relative_to(site).as_posix(): prose_words(page) for page in pages}
+    assert min(counts.values()) > 0
+    long = {name: n for name, n in counts.items() if n >= MAX_WORDS}
+    assert not long, f"pages of {MAX_WORDS} words or more: {long}"
+
+
+def test_pages_are_documentation_not_lab_notes() -> None:
+    """The records live in benchmarks/records/, linked and not included; no scratch paths."""
+    for name in PAGES:
+        text = (ROOT / "docs" / f"{name}.md").read_text()
+        assert "{include}" not in text, name
+        assert ".scratch" not in text, name
+        for phrase in ("earlier run", "run before it", "in this session", "the run before"):
+            assert phrase not in text.lower(), (name, phrase)
+    for record in ("convergence", "draping", "performance"):
+        assert (ROOT / "benchmarks" / "records" / f"{record}.md").is_file(), record
+        page = (ROOT / "docs" / f"{record}.md").read_text()
+        assert f"](path:../benchmarks/records/{record}.md)" in page, record
+
+
+def test_the_readme_is_a_front_door() -> None:
+    readme = (ROOT / "README.md").read_text()
+    commands = re.findall(r"^\./warpweft .+$", readme, re.M)
+    assert commands[:2] == [
+        "./warpweft run paper      # Koko's plate (§5.3), solved; results in results/paper/",
+        "./warpweft test           # the test suite, serially and on 2 MPI ranks",
+    ]
+    assert len(re.findall(r"!\[", readme)) == 1  # one picture
+    finds = readme.split("## What it finds", 1)[1].split("\n## ", 1)[0]
+    assert len([line for line in finds.strip().splitlines() if line.startswith("- ")]) == 3
+    assert len(readme.split()) < 800
+
+
+def test_maths_is_shipped_with_the_site(site: Path) -> None:
+    """MathJax is the site's own copy (Debian's libjs-mathjax): no page loads anything from
+    the network, every page's MathJax resolves inside the site, page titles hold no raw TeX."""
+    mathjax = site / "_static" / "mathjax"
+    for part in (
+        "MathJax.js",
+        "config/TeX-AMS_CHTML.js",
+        "jax/input/TeX/config.js",
+        "jax/output/CommonHTML/jax.js",
+        "fonts/HTML-CSS/TeX/woff/MathJax_Main-Regular.woff",
+    ):
+        assert (mathjax / part).is_file(), part
+    with_maths = 0
+    for page in site.rglob("*.html"):
+        text = page.read_text()
+        remote = r'(src="(https?:)?//|<link[^>]*href="(https?:)?//)'
+        assert not re.search(remote, text), page  # no script, style or font from the network
+        assert "cdn.jsdelivr" not in text and "mathjax@" not in text, page
+        for src in re.findall(r'<script[^>]*src="([^"]*mathjax[^"?]*)', text):
+            with_maths += 1
+            assert (page.parent / src).resolve().is_file(), (page, src)
+        title = re.search(r"<title>(.*?)</title>", text, re.S).group(1)
+        assert "\\(" not in title and "$" not in title, (page, title)
+    assert with_maths >= 5  # the pages with equations (Sphinx loads MathJax where there are)
+    assert "_static/mathjax/MathJax.js" in (site / "kappa.html").read_text()
+
+
+@pytest.mark.skipif(not shutil.which("chromium"), reason="no headless Chromium here")
+def test_maths_renders_offline_in_a_browser(site: Path, tmp_path: Path) -> None:
+    """A page with equations, copied to another folder and opened from disk: MathJax typesets
+    every formula (no raw \\( left in the rendered page)."""
+    copy = tmp_path / "site"
+    shutil.copytree(site, copy)
+    cmd = ["chromium", "--headless", "--no-sandbox", "--disable-gpu", "--virtual-time-budget=8000"]
+    done = subprocess.run(
+        [*cmd, "--dump-dom", (copy / "kappa.html").as_uri()],
+        capture_output=True, text=True, timeout=120,
+    )
+    dom = done.stdout
+    assert "MJXc-display" in dom or "mjx-chtml" in dom
+    body = re.sub(r"<script\b.*?</script>", "", dom.split("<body", 1)[1], flags=re.S)
+    assert "\\(" not in body and "\\[" not in body
+
+
+def test_summary_reference_lists_every_schema_key(site: Path) -> None:
+    from solver import provenance
+
+    page = (site / "summary.html").read_text()
+    for key in provenance.schema()["properties"]:
+        assert f">{key}<" in page, key
+
+
+def test_the_paraview_snippet_names_the_readers_that_work() -> None:
+    page = (ROOT / "docs" / "paraview.md").read_text()
+    code = re.search(r"```python\n(.*?)```", page, re.S).group(1)
+    compile(code, "paraview.md", "exec")  # valid Python (ParaView is not in the image)
+    assert "Xdmf3ReaderS(" in code and "Xdmf3ReaderT(" in code and "XDMFReader(" not in code
+    for output in ("fields.xdmf", "forming.xdmf", "fields_vector.bp"):
+        assert output in code, output
+    assert "ADIOS2" in page and "segmentation fault" in page

@@ -1,9 +1,13 @@
 """Sphinx helpers of the warpweft documentation.
 
+- ``{warpweft-schema}``: the keys of summary.json, a table generated from
+  ``solver/summary.schema.json`` (key, type, required when, what).
 - ``{warpweft-help} COMMAND``: the ``--help`` text of ``warpweft COMMAND`` (or of ``warpweft``
   with no argument), generated from :func:`solver.cli.parser`, so that the reference cannot
   drift from the code.
 - :func:`read_demo` reads a demo (a jupytext script) as a Python notebook for myst-nb.
+- :func:`plain_title`: a page title with inline maths (``\\(x_1\\)``) as plain text with
+  Unicode sub- and superscripts, for the browser's ``<title>``, where MathJax cannot render.
 - Docstrings are plain text with mathematical notation (``|ū| ≥ ε``): a bar is escaped before
   reStructuredText reads it, so that it is not taken for a substitution reference.
 """
@@ -60,6 +64,105 @@ class WarpweftHelp(Directive):
         return [block]
 
 
+def _type(spec: dict) -> str:
+    if "const" in spec:
+        return f"{spec['const']!r}"
+    if "enum" in spec:
+        return " / ".join(f"`{v}`" for v in spec["enum"])
+    if "oneOf" in spec:
+        return " or ".join(_type(s) for s in spec["oneOf"])
+    kind = spec.get("type", "")
+    kind = " or ".join(kind) if isinstance(kind, list) else kind
+    if kind == "array" and isinstance(spec.get("items"), dict):
+        return f"array of {_type(spec['items']) or 'values'}"
+    return kind
+
+
+def schema_rows(schema: dict, prefix: str = "") -> list[tuple[str, str, str, str]]:
+    """(key, type, required, description) for every declared key, blocks flattened with dots."""
+    rows = []
+    always = set(schema.get("required", []))
+    converged = set(schema.get("then", {}).get("required", []))
+    failed = set(schema.get("else", {}).get("required", []))
+    for key, spec in schema.get("properties", {}).items():
+        name = f"{prefix}{key}"
+        if prefix:
+            need = "in its block" if key in always else "optional"
+        elif key in always or (key in converged and key in failed):
+            need = "always"
+        elif key in converged:
+            need = "converged"
+        elif key in failed:
+            need = "failed"
+        else:
+            need = "optional"
+        rows.append((name, _type(spec), need, spec.get("description", "")))
+        if "properties" in spec and key != "parameters":
+            rows += schema_rows(spec, f"{name}.")
+        elif isinstance(spec.get("items"), dict) and "properties" in spec["items"]:
+            rows += schema_rows(spec["items"], f"{name}[].")
+    return rows
+
+
+class WarpweftSchema(Directive):
+    def run(self) -> list[nodes.Node]:
+        from solver import provenance
+
+        rows = schema_rows(provenance.schema())
+        table = nodes.table()
+        group = nodes.tgroup(cols=4)
+        table += group
+        for width in (30, 20, 12, 38):
+            group += nodes.colspec(colwidth=width)
+
+        def row(cells, header=False):
+            tr = nodes.row()
+            for i, text in enumerate(cells):
+                entry = nodes.entry()
+                if i == 0 and not header:
+                    entry += nodes.paragraph("", "", nodes.literal(text, text))
+                else:
+                    entry += nodes.paragraph(text, text.replace("`", ""))
+                tr += entry
+            return tr
+
+        head = nodes.thead()
+        head += row(("key", "type", "present", "what"), header=True)
+        group += head
+        body = nodes.tbody()
+        for cells in rows:
+            body += row(cells)
+        group += body
+        return [table]
+
+
+_SUB = str.maketrans("0123456789+-=()aeoxhklmnpst", "₀₁₂₃₄₅₆₇₈₉₊₋₌₍₎ₐₑₒₓₕₖₗₘₙₚₛₜ")
+_SUP = str.maketrans("0123456789+-=()nαβγδφ", "⁰¹²³⁴⁵⁶⁷⁸⁹⁺⁻⁼⁽⁾ⁿᵅᵝᵞᵟᵠ")
+_GREEK = {
+    "alpha": "α", "beta": "β", "gamma": "γ", "delta": "δ", "varepsilon": "ε", "epsilon": "ε",
+    "eta": "η", "theta": "θ", "kappa": "κ", "lambda": "λ", "mu": "μ", "nu": "ν", "pi": "π",
+    "rho": "ρ", "sigma": "σ", "tau": "τ", "phi": "φ", "varphi": "φ", "psi": "ψ", "omega": "ω",
+    "Gamma": "Γ", "Delta": "Δ", "Omega": "Ω",
+}
+
+
+def _plain_math(tex: str) -> str:
+    text = re.sub(r"\\([A-Za-z]+)", lambda m: _GREEK.get(m.group(1), m.group(1)), tex)
+    text = re.sub(r"_\{([^}]*)\}|_(\w)", lambda m: (m.group(1) or m.group(2)).translate(_SUB), text)
+    text = re.sub(r"\^\{([^}]*)\}|\^(\w)", lambda m: (m.group(1) or m.group(2)).translate(_SUP), text)
+    return text.replace("{", "").replace("}", "").replace(" ", "")
+
+
+def plain_title(title: str) -> str:
+    """``Koko's plate: pulled along \\(x_1\\)`` -> ``Koko's plate: pulled along x₁``."""
+    return re.sub(r"\\\((.*?)\\\)", lambda m: _plain_math(m.group(1)), title)
+
+
+def plain_page_title(app, pagename, templatename, context, doctree) -> None:
+    if context.get("title"):
+        context["title"] = plain_title(context["title"])
+
+
 _BAR = re.compile(r"(?<!\\)\|")
 
 
@@ -71,5 +174,7 @@ def escape_bars(app, what, name, obj, options, lines: list[str]) -> None:
 
 def setup(app):
     app.add_directive("warpweft-help", WarpweftHelp)
+    app.add_directive("warpweft-schema", WarpweftSchema)
+    app.connect("html-page-context", plain_page_title)
     app.connect("autodoc-process-docstring", escape_bars)
     return {"parallel_read_safe": True, "parallel_write_safe": True}
