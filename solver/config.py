@@ -218,18 +218,18 @@ def load(name_or_path: str) -> Config:
 
 def file_problem(path: str | Path) -> str | None:
     """Why ``path`` is not a regular file to read, as a phrase ("not found", "a folder", "a
-    symlink loop", "a dangling symlink to 'x'", "a named pipe, not a file", ...), or None.
-    Only stat is called: nothing is opened, so a named pipe cannot block."""
+    loop of symbolic links", "a dangling symbolic link to 'x'", "a named pipe, not a file",
+    ...), or None.  Only stat is called: nothing is opened, so a named pipe cannot block."""
     try:
         mode = os.stat(path).st_mode
     except OSError as err:
         if err.errno == errno.ELOOP:
-            return "a symlink loop"
+            return "a loop of symbolic links"
         if err.errno == errno.ENAMETOOLONG:
             return "a name too long for the file system"
         if err.errno in (errno.ENOENT, errno.ENOTDIR):
             if os.path.islink(path):
-                return f"a dangling symlink to {os.readlink(path)!r}"
+                return f"a dangling symbolic link to {os.readlink(path)!r}, which does not exist"
             return "not found"
         return f"not accessible ({err.strerror})"
     if stat.S_ISREG(mode):

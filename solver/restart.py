@@ -34,6 +34,7 @@ import math
 import os
 import shutil
 import signal
+import stat
 from pathlib import Path
 from typing import Any
 
@@ -52,15 +53,20 @@ FORMAT = 2
 # format 1 (earlier versions): the whole state in state.json, the fields in state.bp
 LEGACY_FIELDS = "state.bp"
 LEGACY_SHOTS = "shots.npz"
-# the driver's scalars in state.json and the types they must have
-SCALARS: dict[str, tuple[type, ...]] = {
-    "t": (int, float),
-    "dt": (int, float),
-    "dt_prev": (int, float),
-    "scale": (int, float),
-    "warned": (bool,),
-    "cuts": (int,),
-    "newton_iterations": (int,),
+# the driver's scalars in state.json and what they must be
+SCALARS: dict[str, str] = {
+    "t": "number",
+    "dt": "number",
+    "dt_prev": "number",
+    "scale": "number",
+    "warned": "boolean",
+    "cuts": "integer",
+    "newton_iterations": "integer",
+}
+_KINDS: dict[str, tuple[type, ...]] = {
+    "number": (int, float),
+    "boolean": (bool,),
+    "integer": (int,),
 }
 
 
@@ -239,10 +245,12 @@ def _read_doc(where: Path) -> dict[str, Any]:
     state = doc.get("state")
     if not isinstance(state, dict):
         raise _Damaged(f"{STATE_FILE} has no 'state' object")
-    for key, types in SCALARS.items():
+    for key, kind in SCALARS.items():
         value = state.get(key)
-        if not isinstance(value, types) or (bool not in types and isinstance(value, bool)):
-            raise _Damaged(f"state.{key} = {json.dumps(value)} is not a {types[-1].__name__}")
+        types = _KINDS[kind]
+        if not isinstance(value, types) or (kind != "boolean" and isinstance(value, bool)):
+            article = "an" if kind == "integer" else "a"
+            raise _Damaged(f"state.{key} = {json.dumps(value)} is not {article} {kind}")
         if isinstance(value, float) and not math.isfinite(value):
             raise _Damaged(f"state.{key} = {value} is not finite")
     if not (0.0 <= state["t"] <= 1.0 and state["dt"] > 0 and state["dt_prev"] >= 0):
@@ -250,8 +258,9 @@ def _read_doc(where: Path) -> dict[str, Any]:
     fmt = doc.get("format", 1)
     if fmt == 1:  # the whole lists in state.json
         for key in ("steps", "history"):
-            if not isinstance(state.get(key), list):
-                raise _Damaged(f"state.{key} is not a list")
+            records = state.get(key)
+            if not isinstance(records, list) or not all(isinstance(r, dict) for r in records):
+                raise _Damaged(f"state.{key} is not a list of JSON objects")
         return doc
     if fmt != FORMAT:
         raise _Damaged(f"format {json.dumps(fmt)} is not {FORMAT}")
@@ -286,9 +295,12 @@ def _check_files(where: Path, files: dict[str, dict[str, Any]]) -> None:
         if ".." in Path(name).parts or Path(name).is_absolute():
             raise _Damaged(f"'files' names {name!r}, outside the restart folder")
         try:
-            size = path.stat().st_size
+            info = os.stat(path)
         except OSError:
             raise _Damaged(f"{name} is missing") from None
+        if not stat.S_ISREG(info.st_mode):  # a named pipe would block the reader
+            raise _Damaged(f"{name} is not a regular file")
+        size = info.st_size
         appended = name in (STEPS_FILE, HISTORY_FILE)
         if size < entry["size"] or (size != entry["size"] and not appended):
             raise _Damaged(f"{name} has {size} bytes, the state records {entry['size']}")

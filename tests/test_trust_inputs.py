@@ -255,9 +255,9 @@ def _returns_in_time(call, timeout: float = 20.0):
     "which, expected",
     [
         ("fifo", "is a named pipe, not a file"),
-        ("loop", "is a symlink loop"),
-        ("bare-loop", "is a symlink loop"),
-        ("dangling", "is a dangling symlink to "),
+        ("loop", "is a loop of symbolic links"),
+        ("bare-loop", "is a loop of symbolic links"),
+        ("dangling", "is a dangling symbolic link to "),
     ],
 )
 def test_configuration_file_kinds(which, expected, tmp_path):
@@ -269,7 +269,8 @@ def test_configuration_file_kinds(which, expected, tmp_path):
 
 
 @pytest.mark.parametrize(
-    "which, expected", [("fifo-msh", "a named pipe, not a file"), ("loop-msh", "a symlink loop")]
+    "which, expected",
+    [("fifo-msh", "a named pipe, not a file"), ("loop-msh", "a loop of symbolic links")],
 )
 def test_mesh_file_kinds(which, expected, tmp_path):
     path = _special_files(shared_tmp(tmp_path))[which]
@@ -416,6 +417,10 @@ def _damage(folder: Path, how: str) -> None:
         shot.write_bytes(shot.read_bytes()[::-1])
     elif how == "binary":
         state.write_bytes(b"\xff\xfe\x00garbage")
+    elif how == "fifo":
+        log = folder / restart.HISTORY_FILE
+        log.unlink()
+        os.mkfifo(log)
 
 
 @pytest.mark.parametrize(
@@ -430,6 +435,7 @@ def _damage(folder: Path, how: str) -> None:
         ("steps-log", "steps.jsonl has"),
         ("shot", "shots/shot-0.npz does not match its recorded checksum"),
         ("binary", "state.json is not text"),
+        ("fifo", "history.jsonl is not a regular file"),
     ],
 )
 def test_damaged_restart_state_is_one_line(forming_model, tmp_path, how, expected):
@@ -446,6 +452,39 @@ def test_damaged_restart_state_is_one_line(forming_model, tmp_path, how, expecte
     message = one_line(str(err))
     assert message.startswith(f"--restart {str(run)!r}: restart state {folder} is damaged: ")
     assert expected in message
+
+
+def test_restart_reads_the_earlier_format(forming_model, tmp_path):
+    """A state written by earlier versions (format 1: everything in state.json, the fields in
+    state.bp, the snapshots in shots.npz) still restarts."""
+    from solver import checkpoint
+
+    cfg, model = forming_model
+    run = shared_tmp(tmp_path) / "run"
+    folder = run / results.RESTART_DIR
+    if MPI.COMM_WORLD.rank == 0:
+        folder.mkdir(parents=True)
+    MPI.COMM_WORLD.barrier()
+    _fill(model, 7)
+    expected = model.u.x.array.copy()
+    functions, _ = restart._split(model)
+    checkpoint.write(folder / restart.LEGACY_FIELDS, model.mesh, functions, input_order=True)
+    state = _state(5)
+    if MPI.COMM_WORLD.rank == 0:
+        record, shot = _shot(state["steps"][2], 4)
+        np.savez(
+            folder / restart.LEGACY_SHOTS, step0=3, polygons0=shot["polygons"], gamma0=shot["gamma"]
+        )
+        doc = {"parameters": restart._json(cfg.data), "state": state, "ranks": 1}
+        (folder / restart.STATE_FILE).write_text(json.dumps(doc))
+    MPI.COMM_WORLD.barrier()
+    _fill(model, 8)
+    got, shots = restart.load(run, model, cfg)
+    np.testing.assert_array_equal(model.u.x.array, expected)
+    assert got == state
+    if MPI.COMM_WORLD.rank == 0:
+        assert [r["step"] for r, _ in shots] == [3]
+        np.testing.assert_array_equal(shots[0][1]["gamma"], shot["gamma"])
 
 
 @pytest.mark.serial_only
