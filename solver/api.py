@@ -41,14 +41,16 @@ class Result:
 
     def save(self, folder: str | Path) -> Path:
         """Write summary.json and the fields into ``folder``, atomically as ``warpweft run``
-        does: the files appear together, and replace an earlier run's.  Collective."""
+        does: the files appear together, and replace an earlier result's.  Only a folder that
+        is new, empty or holds a warpweft result is written, and only warpweft's own files are
+        replaced (solver/ownership.py).  Collective."""
         from . import figures
 
-        out = results.OutputDir(folder, self.mesh.comm)
+        out = results.OutputDir(folder, self.mesh.comm, writes=figures.RUN_FIGURES)
         try:
             out.write_solution(list(self.fields.values()), self.mesh)
             out.write_json(results.SUMMARY_FILE, self.summary)
-            out.commit(replaces=(*results.RESULT_FILES, *figures.RUN_FIGURES))
+            out.commit()
         except BaseException:
             out.abandon()
             raise
@@ -158,26 +160,50 @@ def run(
     )
 
 
+def _loadable(folder: Path) -> str | None:
+    """Why ``folder`` is not a finished run to read back, or None."""
+    if not folder.is_dir():
+        return (
+            f"{str(folder)!r} is not a folder" if folder.exists() else f"{str(folder)!r} not found"
+        )
+    if not (folder / results.SUMMARY_FILE).is_file():
+        return f"{str(folder)!r} holds no {results.SUMMARY_FILE}: not a finished run"
+    if not (folder / results.CHECKPOINT_FILE).is_dir():
+        return f"{str(folder)!r} has no {results.CHECKPOINT_FILE} to read the fields from"
+    return None
+
+
 def load(folder: str | Path, *, comm: MPI.Comm = MPI.COMM_WORLD) -> Result:
     """A finished run read back from its folder (``warpweft run --out DIR`` or
-    :meth:`Result.save`): summary.json, and the fields from checkpoint.bp."""
-    from . import checkpoint
+    :meth:`Result.save`): summary.json, and the fields from checkpoint.bp, each checked
+    against the folder's manifest first (a truncated checkpoint is an InputError, not a
+    reader that blocks)."""
+    from . import checkpoint, ownership
 
-    folder = Path(folder)
+    folder = Path(folder).expanduser()
     summary_path = folder / results.SUMMARY_FILE
-    if not summary_path.is_file():
-        raise InputError(f"{str(folder)!r} holds no {results.SUMMARY_FILE}: not a finished run")
-    try:
-        summary = json.loads(summary_path.read_text())
-    except (OSError, ValueError) as err:
-        raise InputError(f"{str(summary_path)!r} cannot be read: {err}") from None
-    if not summary.get("converged", False):
-        raise InputError(f"{str(folder)!r} holds a run that did not converge: no fields")
+    error = None
+    summary: Any = None
+    if comm.rank == 0:  # rank 0 checks, every rank hears the verdict: none waits for another
+        try:
+            error = _loadable(folder)
+            if error is None:
+                ownership.verify(folder, results.SUMMARY_FILE, what="the summary")
+                summary = json.loads(summary_path.read_text())
+                if not isinstance(summary, dict):
+                    error = f"{str(summary_path)!r} is not a warpweft summary (not a JSON object)"
+                elif not summary.get("converged", False):
+                    error = f"{str(folder)!r} holds a run that did not converge: no fields"
+                else:
+                    ownership.verify(folder, results.CHECKPOINT_FILE, what="the checkpoint")
+        except ownership.OwnershipError as err:
+            error = str(err)
+        except (OSError, ValueError) as err:
+            error = f"{str(summary_path)!r} cannot be read: {err}"
+    error, summary = comm.bcast((error, summary), root=0)
+    if error:
+        raise InputError(error)
     path = folder / results.CHECKPOINT_FILE
-    if not path.is_dir():
-        raise InputError(
-            f"{str(folder)!r} has no {results.CHECKPOINT_FILE} to read the fields from"
-        )
     mesh, functions, _ = checkpoint.read(path, comm)
     cfg = None
     if isinstance(summary.get("parameters"), dict):

@@ -142,13 +142,34 @@ def read_into(path: str | Path, functions: list[fem.Function]) -> dict[str, Any]
     return info["meta"]
 
 
-def replace_dir(new: Path, target: Path) -> None:
+def replace_dir(new: Path, target: Path, *, live: tuple[str, ...] = ()) -> None:
     """Move the folder ``new`` to ``target``, replacing it (rank 0 only; not atomic across the
-    two renames, so a reader checks a marker written last)."""
+    two renames, so a reader checks a marker written last).  Each name is recorded in the
+    manifest of ``target``'s folder before it appears there (solver/ownership.py), so that a
+    later run knows these folders for warpweft's, and checks them before reading.
+
+    Args:
+        new: the finished folder.
+        target: where it goes.
+        live: for a folder its writer goes on changing in place, the shell patterns of the
+            names it makes (:func:`ownership.live`); otherwise its content is fingerprinted.
+    """
+    from . import ownership
+
+    folder = target.parent
     old = target.with_name(target.name + ".old")
+    entries = ownership.read_manifest(folder) or {}
+    entries[new.name] = ownership.live(live) if live else ownership.fingerprint(new)
+    if target.name in entries:
+        entries[old.name] = entries[target.name]
+    ownership.write_manifest(folder, entries)
     if old.exists():
         shutil.rmtree(old)
     if target.exists():
         os.replace(target, old)
     os.replace(new, target)
+    entries[target.name] = entries.pop(new.name)
+    ownership.write_manifest(folder, entries)
     shutil.rmtree(old, ignore_errors=True)
+    entries.pop(old.name, None)
+    ownership.write_manifest(folder, entries)

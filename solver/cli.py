@@ -1,7 +1,8 @@
 """The command line: ``warpweft run``, ``warpweft test`` and friends.
 
-Exit codes: 0 success, 2 bad input, 3 the solver did not converge, 130 interrupted by SIGINT
-(Ctrl-C), 143 by SIGTERM (128 + the signal number, the shell's convention).  Under MPI an
+Exit codes: 0 success, 2 bad input, 3 the solver did not converge, 130 interrupted by
+SIGINT (Ctrl-C), 143 by SIGTERM, 129 by SIGHUP (128 + the signal number, the shell's
+convention).  Under MPI an
 unexpected exception on one rank prints its traceback and aborts every rank (exit 1).
 
 Test hook: the environment variable ``WARPWEFT_FAULT_RANK=R`` makes rank R raise a RuntimeError
@@ -31,7 +32,7 @@ LAUNCHED_ENV = "WARPWEFT_LAUNCHED"  # set by --np for the ranks it starts under 
 
 
 class Interrupted(KeyboardInterrupt):
-    """SIGINT or SIGTERM arrived: unwind (removing partial output), then exit 128 + signum."""
+    """SIGINT, SIGTERM or SIGHUP arrived: unwind (removing partial output), exit 128 + signum."""
 
     def __init__(self, signum: int) -> None:
         super().__init__(signal.Signals(signum).name)
@@ -42,9 +43,13 @@ def _on_signal(signum: int, frame: Any) -> None:
     raise Interrupted(signum)
 
 
+HANDLED_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
+
+
 def _handle_signals(handler: Any) -> None:
-    """Install ``handler`` for SIGINT and SIGTERM, except where they are ignored (nohup, &)."""
-    for sig in (signal.SIGINT, signal.SIGTERM):
+    """Install ``handler`` for SIGINT, SIGTERM and SIGHUP, except where they are ignored
+    (nohup, &): each ends the run in one line with 128 + its number (130, 143, 129)."""
+    for sig in HANDLED_SIGNALS:
         if signal.getsignal(sig) is not signal.SIG_IGN:
             signal.signal(sig, handler)
 
@@ -77,6 +82,11 @@ def _int_at_least(minimum: int):
 
 _positive_int = _int_at_least(1)
 _nonnegative_int = _int_at_least(0)
+
+
+def _path(text: str) -> str:
+    """An argparse type for a path: ``~`` expanded (the shell does not after ``--out=``)."""
+    return os.path.expanduser(text)
 
 
 def _float(text: str) -> float:
@@ -112,8 +122,10 @@ def parser() -> argparse.ArgumentParser:
     run.add_argument("--nx", type=_positive_int, help="elements along x")
     run.add_argument("--ny", type=_positive_int, help="elements along y")
     run.add_argument("--cell", choices=["quadrilateral", "triangle"], help="element shape")
-    run.add_argument("--mesh", help="a gmsh .msh with the physical groups clamped and loaded")
-    run.add_argument("--out", help="output folder (default results/CASE)")
+    run.add_argument(
+        "--mesh", type=_path, help="a gmsh .msh with the physical groups clamped and loaded"
+    )
+    run.add_argument("--out", type=_path, help="output folder (default results/CASE)")
     run.add_argument("--np", type=_positive_int, default=1, help="MPI ranks (runs mpirun)")
     run.add_argument("--quiet", action="store_true", help="no progress lines")
     run.add_argument(
@@ -124,6 +136,7 @@ def parser() -> argparse.ArgumentParser:
     run.add_argument(
         "--restart",
         metavar="DIR",
+        type=_path,
         help="continue the forming run whose output folder DIR holds a checkpoint (restart/) "
         "from its last completed step",
     )
@@ -182,7 +195,7 @@ def parser() -> argparse.ArgumentParser:
         "deformed_*, pressure_surface_*, pressure_contour_*, slip_*, shear_angle_*, "
         "eta_study.png, eps_study.png and figures.json into DIR.",
     )
-    figures.add_argument("--out", required=True, help="output folder DIR")
+    figures.add_argument("--out", type=_path, required=True, help="output folder DIR")
     figures.add_argument("--nx", type=_positive_int, help="elements along x (default 34)")
     figures.add_argument("--ny", type=_positive_int, help="elements along y (default 19)")
     figures.add_argument("--np", type=_positive_int, default=1, help="MPI ranks (runs mpirun)")
@@ -195,7 +208,7 @@ def parser() -> argparse.ArgumentParser:
     )
     demo.add_argument("name", help=f"the demo: {', '.join(demos())}")
     demo.add_argument("--np", type=_positive_int, default=1, help="MPI ranks (runs mpirun)")
-    demo.add_argument("--out", help="output folder (default results/demos/NAME)")
+    demo.add_argument("--out", type=_path, help="output folder (default results/demos/NAME)")
 
     bench = sub.add_parser(
         "bench",
@@ -203,7 +216,7 @@ def parser() -> argparse.ArgumentParser:
         allow_abbrev=False,
     )
     bench.add_argument("--quick", action="store_true", help="the small meshes only (< 2 min)")
-    bench.add_argument("--out", help="output folder (default benchmarks/)")
+    bench.add_argument("--out", type=_path, help="output folder (default benchmarks/)")
     bench.add_argument("--budget", type=_float, help="seconds after which no run starts")
     bench.add_argument("--meshes", help="only these meshes, e.g. 34x19,136x76")
     bench.add_argument("--runs", help="only these runs, e.g. floor,slip,slip-gs")
@@ -226,7 +239,7 @@ def parser() -> argparse.ArgumentParser:
         "and the image's Sphinx, MyST, myst-nb, jupytext and furo). The demos are rendered, "
         "not executed.",
     )
-    docs.add_argument("--out", help="output folder (default docs/_build/html)")
+    docs.add_argument("--out", type=_path, help="output folder (default docs/_build/html)")
 
     test = sub.add_parser("test", help="run the test suite, serially and on 2 ranks")
     test.add_argument("pytest_args", nargs=argparse.REMAINDER, help="passed to pytest")
@@ -317,7 +330,9 @@ def _add_converge(sub: Any, run: argparse.ArgumentParser) -> None:
         help="instead of meshes: N load-step sizes, forming.steps*2^k for k = 0..N-1, on the "
         "case's mesh (a forming case; >= 3)",
     )
-    converge.add_argument("--out", help="output folder (default results/CASE/convergence)")
+    converge.add_argument(
+        "--out", type=_path, help="output folder (default results/CASE/convergence)"
+    )
     converge.add_argument("--np", type=_positive_int, default=1, help="MPI ranks (runs mpirun)")
 
 
@@ -499,6 +514,14 @@ def _abort_all_ranks() -> None:
     world.Abort(1)
 
 
+def _committed() -> None:
+    """The result is in place: from here to the exit a signal changes nothing (the commit is
+    atomic against signals: exit 0 with the new result, or non-zero with the old one)."""
+    for sig in HANDLED_SIGNALS:
+        if signal.getsignal(sig) is not signal.SIG_IGN:
+            signal.signal(sig, signal.SIG_IGN)
+
+
 def _strip_np(argv: list[str]) -> list[str]:
     out, skip = [], False
     for i, a in enumerate(argv):
@@ -599,9 +622,15 @@ def cmd_run(args: argparse.Namespace, extra: list[str]) -> int:
             meshing.check_size(
                 cfg["plate"]["nx"], cfg["plate"]["ny"], linear=cfg["solver"]["linear"]
             )
-        out = results.OutputDir(out_dir, comm)
+        out = results.OutputDir(out_dir, comm, writes=figures.RUN_FIGURES)
     except config.InputError as err:
         return _fail(str(err), EXIT_INPUT) if comm.rank == 0 else EXIT_INPUT
+    if comm.rank == 0 and config.shipped_name(args.case) and os.path.lexists(args.case):
+        kind = "folder" if os.path.isdir(args.case) else "file"
+        sys.stderr.write(
+            f"warpweft: note: {args.case!r} is the shipped case; the local {kind} of that name "
+            f"is not read (give ./{args.case} to run it)\n"
+        )
     series = out.series() if args.series or cfg["output"]["series"] else None
     try:
         try:
@@ -648,7 +677,7 @@ def cmd_run(args: argparse.Namespace, extra: list[str]) -> int:
                 kept = f"; its last iterate, not a solution, is in {out_dir / failed}"
             record = simulation.failure_summary(cfg, err, comm=comm)
             out.write_json(results.FAILED_SUMMARY_FILE, record)
-            out.commit(failed=True, keep_failed=args.keep_failed, replaces=results.FAILED_FILES)
+            out.commit(failed=True, keep_failed=args.keep_failed)
         except BaseException:
             out.abandon()
             raise
@@ -683,10 +712,11 @@ def cmd_run(args: argparse.Namespace, extra: list[str]) -> int:
             out.write_solution(postprocess.fields(sim.model), sim.model.mesh)
         sim.summary["output_s"] = time.perf_counter() - t_output  # the fields; summary.json aside
         out.write_json(results.SUMMARY_FILE, sim.summary)
-        out.commit(replaces=(*results.RESULT_FILES, *figures.RUN_FIGURES))
+        out.commit()
     except BaseException:
         out.abandon()
         raise
+    _committed()
     if comm.rank == 0 and not args.quiet and "draping" in sim.summary:
         d = sim.summary["draping"]
         print(
@@ -759,6 +789,7 @@ def cmd_converge(args: argparse.Namespace, extra: list[str]) -> int:
         figures.on_rank0(comm, convergence.plot, record, out.tmp / convergence.CONVERGENCE_PICTURE)
         out.write_json(convergence.CONVERGENCE_FILE, record)
         out.commit()
+        _committed()
     except ConvergenceError as err:
         out.discard()
         return _fail(f"{err}; nothing written", EXIT_DIVERGED) if comm.rank == 0 else 3
@@ -806,6 +837,11 @@ def cmd_test(args: argparse.Namespace) -> int:
     print("warpweft test: 2-rank run (mpirun -n 2)", flush=True)
     cmd = ["timeout", "3600", mpirun, "-n", "2", *base, "-m", "not serial_only", "-x"]
     parallel, parallel_counts = _pytest([*cmd, *args.pytest_args], env)
+    if serial == NO_TESTS and not launcher_selected():
+        return _fail(
+            f"no test matches the selection ({' '.join(args.pytest_args)}); nothing was run",
+            1,
+        )
     serial, parallel = (0 if c == NO_TESTS else c for c in (serial, parallel))  # -k selections
     launcher = os.environ.get("WARPWEFT_LAUNCHER_COUNTS", "").split()
     launcher_counts = dict(zip(("passed", "failed", "skipped"), map(int, launcher), strict=False))
@@ -826,6 +862,12 @@ def cmd_test(args: argparse.Namespace) -> int:
 
 
 NO_TESTS = 5  # pytest's exit code when the selection holds no test
+
+
+def launcher_selected() -> bool:
+    """Whether the launcher's own tests (run on the host first) selected any test."""
+    counts = os.environ.get("WARPWEFT_LAUNCHER_COUNTS", "").split()
+    return sum(int(c) for c in counts[:2] if c.isdigit()) > 0
 
 
 def _counts_text(counts: dict[str, int]) -> str:
@@ -889,17 +931,36 @@ def cmd_bench(args: argparse.Namespace) -> int:
     script = shipped("benchmarks") / "run.py"
     if not script.is_file():
         return _fail(f"no benchmark script at {script}", EXIT_INPUT)
+    from . import ownership
+
     cmd = [sys.executable, str(script), *(["--quick"] if args.quick else [])]
     if args.out:
-        cmd += ["--out", str(Path(args.out).resolve())]
+        out = Path(args.out).resolve()
     elif checkout() is None:  # not into the installed package: results/bench of the caller
-        cmd += ["--out", str(Path("results/bench").resolve())]
+        out = Path("results/bench").resolve()
+    else:
+        out = None  # benchmarks/ (benchmarks/runs/ with --quick), as benchmarks/run.py says
+    if out is not None:
+        cmd += ["--out", str(out)]
+    quick_default = args.quick and out is None
+    folder = out or (script.parent / "runs" if args.quick else script.parent)
+    names = ["quick.json", "quick.png"] if quick_default else ["results.json", "scaling.png"]
+    try:  # bench writes its records in place: only over records that warpweft wrote
+        ownership.check_folder(folder, writes=tuple(names))
+    except ownership.OwnershipError as err:
+        return _fail(str(err), EXIT_INPUT)
     if args.budget is not None:
         cmd += ["--budget", str(args.budget)]
     for flag in ("meshes", "runs", "ranks", "parallel_meshes", "substitution", "linear"):
         if getattr(args, flag) is not None:
             cmd += [f"--{flag.replace('_', '-')}", getattr(args, flag)]
-    return subprocess.call(cmd, cwd=checkout() or Path.cwd())
+    code = subprocess.call(cmd, cwd=checkout() or Path.cwd())
+    if folder.is_dir():
+        try:
+            ownership.record(folder, names)
+        except (OSError, ownership.OwnershipError) as err:
+            return _fail(f"the benchmark's records in {folder} were not recorded: {err}", 1)
+    return code
 
 
 def cmd_docs(args: argparse.Namespace) -> int:
@@ -911,28 +972,70 @@ def cmd_docs(args: argparse.Namespace) -> int:
         import sphinx  # noqa: F401
     except ImportError:
         return _fail("docs needs Sphinx (python3-sphinx), which does not import here", EXIT_INPUT)
-    out = Path(args.out).resolve() if args.out else source / "_build" / "html"
+    from mpi4py import MPI
+
+    from . import config, results
+
+    out_dir = Path(args.out).resolve() if args.out else source / "_build" / "html"
+    try:  # the site appears whole, over an earlier build that warpweft wrote, or not at all
+        out = results.OutputDir(out_dir, MPI.COMM_SELF)
+    except config.InputError as err:
+        return _fail(str(err), EXIT_INPUT)
     try:
-        out.mkdir(parents=True, exist_ok=True)
-        if not os.access(out, os.W_OK | os.X_OK):
-            raise PermissionError("not writable")
-    except OSError as err:
-        return _fail(f"--out {args.out or out}: cannot be written ({err})", EXIT_INPUT)
-    # autosummary's stubs are regenerated each time: a stale one names a module that is gone
-    shutil.rmtree(source / "_generated", ignore_errors=True)
-    env = {**os.environ, "PYTHONPATH": f"{ROOT}{os.pathsep}{os.environ.get('PYTHONPATH', '')}"}
-    cmd = [sys.executable, "-m", "sphinx", "-E", "-W", "--keep-going", "-q", "-b", "html"]
-    code = subprocess.call([*cmd, str(source), str(out)], cwd=ROOT, env=env)
-    if code != 0:
-        return _fail(f"the documentation build failed (exit {code}; warnings are errors)", 1)
-    print(f"documentation in {out}/index.html", flush=True)
+        # autosummary's stubs are regenerated each time: a stale one names a module that is gone
+        shutil.rmtree(source / "_generated", ignore_errors=True)
+        env = {**os.environ, "PYTHONPATH": f"{ROOT}{os.pathsep}{os.environ.get('PYTHONPATH', '')}"}
+        cmd = [sys.executable, "-m", "sphinx", "-E", "-W", "--keep-going", "-q", "-b", "html"]
+        code = subprocess.call([*cmd, str(source), str(out.tmp)], cwd=ROOT, env=env)
+        if code != 0:
+            out.abandon()
+            return _fail(f"the documentation build failed (exit {code}; warnings are errors)", 1)
+        out.commit()
+    except BaseException:
+        out.abandon()
+        raise
+    print(f"documentation in {out_dir}/index.html", flush=True)
     return EXIT_OK
+
+
+def _rank() -> int:
+    """This process's MPI rank, read before MPI starts (Open MPI's environment)."""
+    return int(os.environ.get("OMPI_COMM_WORLD_RANK", os.environ.get("PMI_RANK", "0")) or 0)
+
+
+def confine(argv: list[str]) -> str | None:
+    """What the launcher's plan (solver/plan.py) refuses in ``argv``, checked by the program
+    itself too, so that a run on a DOLFINx host writes nowhere but its output folder (PETSc
+    viewers and options files included) and its paths are checked the same way; or None."""
+    from . import plan
+
+    try:
+        plan.plan(argv)
+    except plan.PlanError as err:
+        return str(err)
+    except SystemExit:  # the parser's own errors are reported by main's parse
+        return None
+    return None
 
 
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     args, extra = parser().parse_known_args(argv)
+    saved = {sig: signal.getsignal(sig) for sig in HANDLED_SIGNALS}
+    try:
+        return _main(argv, args, extra)
+    finally:
+        for sig, handler in saved.items():
+            if handler is not None:
+                signal.signal(sig, handler)
+
+
+def _main(argv: list[str], args: argparse.Namespace, extra: list[str]) -> int:
     _handle_signals(_on_signal)
+    if args.command in ("run", "converge", "figures", "demo", "bench", "docs"):
+        refused = confine(argv)
+        if refused:
+            return _fail(refused, EXIT_INPUT) if _rank() == 0 else EXIT_INPUT
     try:
         if args.version:
             for name, version in versions().items():

@@ -15,7 +15,14 @@ working folder (or the single line ``done`` when the command has finished on the
 - ``rw``: a folder the run writes (created first by the launcher if it is missing);
 - ``ro``: a file or folder the run only reads;
 - ``expect``: the file whose arrival on the host proves that the run's results arrived;
-- ``failed``: the file a run that did not converge (exit 3) leaves instead.
+- ``failed``: the file a run that did not converge (exit 3) leaves instead;
+- ``arg``: when a path had to be resolved (a symlink, ``..``), the whole command line again,
+  one argument a line, with each path resolved once here: the container runs that.
+
+PETSc options name files too (viewers, ``-log_view :FILE``, ``-options_file``): a file they
+write must lie in the output folder, a file they read is mounted read-only, and options that
+start programs are refused (:func:`petsc_files`).  The program applies the same checks itself
+(solver/cli.py), so that a run on a DOLFINx host obeys them as well.
 
 Bad input that the launcher can see (an empty ``--out``, an output folder that is a file, a
 path the container cannot be given) is refused with one line and exit 2, before any container
@@ -59,6 +66,7 @@ class Plan:
     ro: list[Path] = field(default_factory=list)
     expect: list[Path] = field(default_factory=list)
     failed: list[Path] = field(default_factory=list)
+    argv: list[str] | None = None  # the command line with resolved paths, if it changed
 
     def lines(self) -> list[str]:
         out = []
@@ -68,6 +76,7 @@ class Plan:
                 if path not in seen:
                     seen.add(path)
                     out.append(f"{kind}\t{path}")
+        out += [f"arg\t{a}" for a in self.argv or []]
         return out
 
 
@@ -77,6 +86,35 @@ def default_out(command: str, case_name: str, output_dir: str = "") -> str:
     if command == "converge":
         return f"{base}/convergence"
     return base
+
+
+PATH_MAX, NAME_MAX = 4096, 255
+
+
+def _check_links(path: Path, text: str, what: str) -> None:
+    """Refuse a path through a dangling symbolic link or a loop of them."""
+    import errno
+
+    try:
+        os.stat(path)
+        return
+    except OSError as err:
+        if err.errno == errno.ELOOP:
+            raise PlanError(f"{what} {text!r} is a loop of symbolic links") from None
+        if err.errno == errno.ENAMETOOLONG:
+            raise PlanError(f"{what} {text!r} is too long a path") from None
+        if err.errno not in (errno.ENOENT, errno.ENOTDIR):
+            return  # the program says what is wrong
+    prefix = Path(path.anchor)
+    for part in path.parts[1:]:
+        prefix = prefix / part
+        if os.path.islink(prefix) and not os.path.exists(prefix):
+            raise PlanError(
+                f"{what} {text!r} goes through a dangling symbolic link ({prefix} -> "
+                f"{os.readlink(prefix)}, which does not exist)"
+            )
+        if not os.path.exists(prefix):
+            return
 
 
 def check_path(text: str, what: str) -> Path:
@@ -90,8 +128,22 @@ def check_path(text: str, what: str) -> Path:
             f"{what} {text!r} holds a comma, which a container bind mount cannot express; "
             "choose another name"
         )
-    path = Path(os.path.abspath(os.path.expanduser(text)))
+    expanded = os.path.expanduser(text)
+    if len(os.fsencode(expanded)) >= PATH_MAX:
+        raise PlanError(
+            f"{what} is too long ({len(os.fsencode(expanded))} bytes; the limit is {PATH_MAX - 1})"
+        )
+    for part in Path(expanded).parts:
+        if len(os.fsencode(part)) > NAME_MAX:
+            raise PlanError(
+                f"{what} has a name of {len(os.fsencode(part))} bytes ({part[:24]}...); "
+                f"the limit is {NAME_MAX}"
+            )
+    path = Path(os.path.abspath(expanded))
+    _check_links(path, text, what)
     resolved = Path(os.path.realpath(path))
+    if len(os.fsencode(str(resolved))) >= PATH_MAX:
+        raise PlanError(f"{what} {text!r} resolves to a path over {PATH_MAX - 1} bytes")
     for p in {path, resolved}:
         if p == Path("/") or any(p == Path(d) or Path(d) in p.parents for d in SYSTEM_DIRS):
             raise PlanError(f"{what} {text!r} is a system folder ({p}); choose another place")
@@ -108,7 +160,12 @@ def _output_folder(text: str, what: str = "output folder") -> Path:
 def _case_toml(case: str) -> tuple[dict, Path | None]:
     """The raw TOML of a case (shipped name or file) and its path if it is a user's file."""
     path = Path(case)
-    if case.endswith(".toml") or path.exists():
+    shipped_name = (
+        "/" not in case
+        and not case.endswith(".toml")
+        and (resources.files("solver") / "cases" / f"{case}.toml").is_file()
+    )
+    if not shipped_name and (case.endswith(".toml") or path.exists()):
         if path.is_dir():
             return {}, check_path(case, "configuration")  # the program says what is wrong
         if not path.is_file():
@@ -133,22 +190,182 @@ def _str(table: object, *keys: str) -> str:
     return table if isinstance(table, str) else ""
 
 
-def petsc_output_files(tokens: list[str]) -> list[str]:
-    """The files that PETSc viewer options write: ``-log_view :file``, ``-x_view ascii:file:fmt``.
+# PETSc viewer types (``-x_view TYPE:PATH:FORMAT``) that write a file, those that talk to
+# another program, and options whose value is itself a file name or that start a program
+_FILE_VIEWERS = {"ascii", "binary", "hdf5", "vtk", "matlab", "adios", "exodusii", "cgns"}
+_REMOTE_VIEWERS = {"socket", "saws", "glvis", "mathematica"}
+_FILE_OPTIONS = {
+    "log_trace",
+    "info",
+    "history",
+    "malloc_dump",
+    "malloc_view",
+    "draw_save",
+    "draw_save_movie",
+    "viewer_binary_filename",
+    "log_mpe",
+    "log_perfstubs",
+}
+_READ_OPTIONS = {"options_file"}
+_REFUSED_OPTIONS = {"on_error_attach_debugger", "start_in_debugger", "stop_for_debugger",
+                    "debugger", "on_error_emacs", "options_file_yaml", "options_string_yaml",
+                    "display", "viewer_socket_machine"}  # fmt: skip
+_MAX_OPTION_FILES = 16
+
+
+@dataclass
+class PetscFiles:
+    """The files that PETSc options write and read (as given, not yet resolved)."""
+
+    writes: list[tuple[str, str]] = field(default_factory=list)  # (option, file)
+    reads: list[tuple[str, str]] = field(default_factory=list)
+
+
+def petsc_tokens(options: dict | None) -> list[str]:
+    """A ``[solver.petsc]`` table (or an API dict) as command-line tokens."""
+    tokens: list[str] = []
+    for key, value in (options or {}).items():
+        tokens.append(f"-{str(key).lstrip('-')}")
+        if value not in ("", None, True):
+            tokens.append(str(value).lower() if isinstance(value, bool) else str(value))
+    return tokens
+
+
+def _options_file_tokens(name: str) -> list[str]:
+    path = Path(os.path.expanduser(name))
+    if not path.is_file():
+        what = "a folder" if path.is_dir() else "not found" if not path.exists() else "not a file"
+        raise PlanError(f"PETSc -options_file {name!r} is {what}")
+    try:
+        text = path.read_text()
+    except (OSError, UnicodeDecodeError) as err:
+        raise PlanError(f"PETSc -options_file {name!r} cannot be read: {err}") from None
+    tokens = []
+    for line in text.splitlines():
+        line = line.split("#", 1)[0].strip()
+        if not line:
+            continue
+        if not line.startswith("-"):
+            raise PlanError(
+                f"PETSc -options_file {name!r} is not a PETSc options file (a line does not "
+                "start with -option)"
+            )
+        tokens.extend(line.split(None, 1))
+    return tokens
+
+
+def petsc_files(tokens: list[str], *, _depth: int = 0) -> PetscFiles:
+    """The files that the PETSc options ``tokens`` write or read.
 
     A viewer value has the form ``[type]:path[:format]``; a value without a colon is not a
-    file (``-ksp_type cg``)."""
-    files = []
-    for token in tokens:
-        if token.startswith("-") or ":" not in token:
+    file (``-ksp_type cg``), except a file viewer type alone (``-vec_view binary`` writes
+    ``binaryoutput`` in the working folder), which is refused.  An ``-options_file`` is read
+    here, and its options are checked in turn.
+
+    Raises:
+        PlanError: an option that starts a program, talks to another one, or writes a file
+            that cannot be named.
+    """
+    found = PetscFiles()
+    i = 0
+    while i < len(tokens):
+        token = tokens[i]
+        value = None
+        if i + 1 < len(tokens) and not _petsc_option(tokens[i + 1]):
+            value = tokens[i + 1]
+            i += 1
+        i += 1
+        if not _petsc_option(token):
             continue
-        kind, _, rest = token.partition(":")
-        if kind not in ("", "ascii", "binary", "hdf5", "vtk", "draw", "socket", "matlab"):
+        name = token.lstrip("-")
+        shown = f"-{name}" + (f" {value}" if value is not None else "")
+        if name in _REFUSED_OPTIONS:
+            raise PlanError(f"PETSc option {shown!r} is not allowed in a warpweft run")
+        if name in _READ_OPTIONS:
+            if value is None:
+                raise PlanError(f"PETSc option -{name} needs a file name")
+            if _depth >= _MAX_OPTION_FILES:
+                raise PlanError(f"PETSc -options_file {value!r}: options files nest too deep")
+            found.reads.append((f"-{name}", value))
+            inner = petsc_files(_options_file_tokens(value), _depth=_depth + 1)
+            found.writes += inner.writes
+            found.reads += inner.reads
             continue
-        name = rest.split(":")[0]
-        if name and kind not in ("draw", "socket"):
-            files.append(name)
-    return files
+        if value is None:
+            continue
+        if name in _FILE_OPTIONS:
+            found.writes.append((shown, value.split(":")[0]))
+            continue
+        kind, colon, rest = value.partition(":")
+        if not colon:
+            if value in _FILE_VIEWERS:
+                raise PlanError(
+                    f"PETSc option {shown!r} writes a file of PETSc's default name in the "
+                    f"working folder; name it in the output folder ({value}:OUT/FILE)"
+                )
+            if value in _REMOTE_VIEWERS:
+                raise PlanError(f"PETSc option {shown!r} (a {value} viewer) is not allowed")
+            continue
+        if kind in _REMOTE_VIEWERS:
+            raise PlanError(f"PETSc option {shown!r} (a {kind} viewer) is not allowed")
+        if kind in ("", *_FILE_VIEWERS):
+            path = rest.split(":")[0]
+            if path:
+                found.writes.append((shown, path))
+            elif kind in _FILE_VIEWERS - {"ascii"}:
+                raise PlanError(
+                    f"PETSc option {shown!r} writes a file of PETSc's default name in the "
+                    f"working folder; name it in the output folder ({kind}:OUT/FILE)"
+                )
+    return found
+
+
+def _petsc_option(token: str) -> bool:
+    if not token.startswith("-") or len(token) < 2:
+        return False
+    try:
+        float(token)
+    except ValueError:
+        return True
+    return False
+
+
+def confine_petsc(tokens: list[str], out: Path | None) -> list[Path]:
+    """Check that every file the PETSc options write lies in the output folder ``out``;
+    return the files they read (resolved), for the launcher to mount read-only.
+
+    Raises:
+        PlanError: a file outside ``out`` (or any file, when the run has no output folder).
+    """
+    files = petsc_files(tokens)
+    real_out = Path(os.path.realpath(out)) if out is not None else None
+    for option, name in files.writes:
+        target = Path(os.path.realpath(os.path.abspath(os.path.expanduser(name))))
+        if real_out is None:
+            raise PlanError(
+                f"PETSc option {option!r} writes {name!r}, but this run has no output folder; "
+                "viewers may write to the screen only"
+            )
+        if not (target == real_out or real_out in target.parents):
+            raise PlanError(
+                f"PETSc option {option!r} writes {str(target)!r}, outside the output folder "
+                f"{str(real_out)!r}: a run writes nowhere else; name a file inside it"
+            )
+    return [check_path(name, "PETSc options file") for _, name in files.reads]
+
+
+def _resolved(text: str, what: str) -> tuple[Path, bool]:
+    """``text`` checked and resolved, and whether the program must be given the resolved
+    path instead (a symlink or ``..`` on the way, which the container would not see)."""
+    path = check_path(text, what)
+    literal = Path(os.path.abspath(os.path.expanduser(text)))
+    return path, literal != path
+
+
+def _petsc_env(environ: dict[str, str]) -> list[str]:
+    if environ.get("PETSC_OPTIONS_YAML", "").strip():
+        raise PlanError("PETSC_OPTIONS_YAML is not supported by warpweft: use PETSC_OPTIONS")
+    return environ.get("PETSC_OPTIONS", "").split()
 
 
 def plan(argv: list[str], *, environ: dict[str, str] | None = None) -> Plan:
@@ -165,34 +382,43 @@ def plan(argv: list[str], *, environ: dict[str, str] | None = None) -> Plan:
         raise PlanError(f"unrecognised arguments: {' '.join(extra)}")
     p = Plan()
     command = args.command
-    petsc_tokens = [*extra, *environ.get("PETSC_OPTIONS", "").split()]
-    for name in petsc_output_files(petsc_tokens if command in ("run", "converge") else []):
-        p.rw.append(check_path(name, "PETSc output file").parent)
+    rewrite: dict[str, str] = {}  # flag -> the resolved path the program must be given
     if command in ("run", "converge"):
         raw, toml_path = _case_toml(args.case)
         if toml_path is not None:
             p.ro.append(toml_path)
         mesh = args.mesh if args.mesh is not None else _str(raw, "plate", "mesh_file")
-        if mesh and Path(mesh).exists():
-            path = check_path(mesh, "mesh file")
+        if mesh and (Path(os.path.expanduser(mesh)).exists() or os.path.islink(mesh)):
+            path, moved = _resolved(mesh, "mesh file")
             if path.is_dir():
                 raise PlanError(f"mesh file {mesh!r} is a folder, not a .msh file")
             p.ro.append(path)
+            if moved:
+                rewrite["--mesh"] = str(path)
         restart = getattr(args, "restart", None)
         if restart:
-            path = check_path(restart, "restart folder")
+            path, moved = _resolved(restart, "restart folder")
             if path == CONTAINER_TMP:
                 raise PlanError(
                     f"restart folder {restart!r} is {CONTAINER_TMP} itself, which the container "
                     "keeps for its own files: give the results folder below it"
                 )
-            p.ro.append(path)
+            if path.exists():  # a missing one: the program says that no checkpoint is there
+                p.ro.append(path)
+                if moved:
+                    rewrite["--restart"] = str(path)
         name = _str(raw, "case", "name") or ("custom" if toml_path else args.case)
-        if args.out is not None:
-            out = _output_folder(args.out)
-        else:
-            out = _output_folder(default_out(command, name, _str(raw, "output", "dir")))
+        out_text = args.out
+        if out_text is None:
+            out_text = default_out(command, name, _str(raw, "output", "dir"))
+        out, moved = _resolved(out_text, "output folder")
+        if out.exists() and not out.is_dir():
+            raise PlanError(f"output folder {out_text!r} is a file, not a folder")
+        if moved:
+            rewrite["--out"] = str(out)
         p.rw.append(out)
+        tokens = [*extra, *_petsc_env(environ), *petsc_tokens(_table(raw, "solver", "petsc"))]
+        p.ro += confine_petsc(tokens, out)
         if command == "run":
             p.expect.append(out / SUMMARY_FILE)
             p.failed.append(out / FAILED_SUMMARY_FILE)
@@ -203,11 +429,59 @@ def plan(argv: list[str], *, environ: dict[str, str] | None = None) -> Plan:
         if out_arg is None and command == "demo":
             out_arg = f"results/demos/{args.name}"  # the demos' own default, in the cwd
         if out_arg is not None:
-            out = _output_folder(out_arg)
+            out, moved = _resolved(out_arg, "output folder")
+            if out.exists() and not out.is_dir():
+                raise PlanError(f"output folder {out_arg!r} is a file, not a folder")
+            if moved:
+                rewrite["--out"] = str(out)
             p.rw.append(out)
             if command == "figures":
                 p.expect.append(out / FIGURES_FILE)
+        elif command in CHECKOUT_OUTPUTS:  # the checkout is read-only to a run but these
+            p.rw += [CHECKOUT / d for d in CHECKOUT_OUTPUTS[command]]
+    if rewrite:
+        p.argv = _rewritten(argv, rewrite)
     return p
+
+
+# What a command writes into the checkout when no --out is given (the checkout itself is
+# mounted read-only): bench's records, and the documentation build with Sphinx's generated
+# sources.
+CHECKOUT = Path(__file__).resolve().parent.parent
+CHECKOUT_OUTPUTS = {
+    "bench": ["benchmarks"],
+    "docs": ["docs/_build/html", "docs/_generated", "docs/demos", "docs/jupyter_execute"],
+}
+
+
+def _table(raw: object, *keys: str) -> dict:
+    for key in keys:
+        raw = raw.get(key, {}) if isinstance(raw, dict) else {}
+    return raw if isinstance(raw, dict) else {}
+
+
+def _rewritten(argv: list[str], rewrite: dict[str, str]) -> list[str]:
+    """``argv`` with the values of the flags in ``rewrite`` replaced (or the flag added)."""
+    out: list[str] = []
+    seen = set()
+    i = 0
+    while i < len(argv):
+        token = argv[i]
+        flag, eq, _ = token.partition("=")
+        if flag in rewrite and eq:
+            out.append(f"{flag}={rewrite[flag]}")
+            seen.add(flag)
+        elif token in rewrite and i + 1 < len(argv):
+            out += [token, rewrite[token]]
+            seen.add(token)
+            i += 1
+        else:
+            out.append(token)
+        i += 1
+    for flag, value in rewrite.items():
+        if flag not in seen:
+            out += [flag, value]  # from the case file: given to the program explicitly
+    return out
 
 
 def main(argv: list[str] | None = None) -> int:

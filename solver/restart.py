@@ -50,6 +50,9 @@ STEPS_FILE = "steps.jsonl"
 HISTORY_FILE = "history.jsonl"
 SHOTS_DIR = "shots"
 FORMAT = 2
+# the names this module makes in the folder: while it holds only these, it is warpweft's
+# (solver/ownership.py); a file a user adds makes it theirs, and it is never removed then
+NAMES = (STATE_FILE, f"{STATE_FILE}.partial", STEPS_FILE, HISTORY_FILE, SHOTS_DIR, "fields-*.bp")
 # format 1 (earlier versions): the whole state in state.json, the fields in state.bp
 LEGACY_FIELDS = "state.bp"
 LEGACY_SHOTS = "shots.npz"
@@ -160,7 +163,7 @@ class Writer:
             self._save_rank0(where, fields, state, shots)
             if first:
                 with results._signals_deferred():
-                    checkpoint.replace_dir(where, self.folder)
+                    checkpoint.replace_dir(where, self.folder, live=NAMES)
         self.started = True
         comm.barrier()
 

@@ -13,6 +13,7 @@ import json
 import os
 import shutil
 import signal
+import sys
 import tempfile
 import time
 from collections.abc import Callable
@@ -23,8 +24,12 @@ import numpy as np
 from dolfinx import fem, io
 from mpi4py import MPI
 
+from . import ownership
 from .config import InputError
 from .postprocess import solution_fields
+
+LEASE_ENV = "WARPWEFT_LEASE"  # the launcher's lease file: locked while the launcher lives
+MOUNTS_ENV = "WARPWEFT_MOUNTS"  # in the container: the host folders mounted read-write
 
 FIELDS_FILE = "fields.xdmf"
 CHECKPOINT_FILE = "checkpoint.bp"  # adios4dolfinx: the fields that solver.load reads back
@@ -46,17 +51,24 @@ class OutputDir:
     One run at a time: rank 0 holds an flock on ``DIR/.lock`` from the start to the end of the
     run, and a second run into the same folder is refused (:class:`InputError`).  A run writes
     into ``DIR/.partial-XXXXXXXX``; :meth:`commit` swaps the new files in, ``summary.json``
-    last, and removes the result files of an earlier run that this one did not write, so the
-    folder always holds one run's results.  A run that failed commits only its record,
+    last.  The folder's manifest (solver/ownership.py) says what warpweft wrote there: a
+    folder that is not empty and holds no warpweft result is refused, and only warpweft's own
+    files are ever replaced or removed.  A run that failed commits only its record,
     ``summary.FAILED.json`` (and ``*.FAILED.*`` fields with ``--keep-failed``), and leaves the
     earlier results as they were.  A folder without ``summary.json`` holds no result.
     :meth:`discard` (bad input) and :meth:`abandon` (interrupt) remove the temporary folder and
     any folder this run created.  A ``.partial-*`` left by ``kill -9`` is removed by the next
     run in the folder, and is ignorable meanwhile.
+
+    Args:
+        path: the output folder (``~`` is expanded; missing folders are created).
+        comm: the communicator of the run.
+        writes: names beyond :data:`RESULT_FILES` that the run may write (pictures), refused
+            up front if something that is not warpweft's has one of them.
     """
 
-    def __init__(self, path: str | Path, comm: MPI.Comm) -> None:
-        self.path = Path(path)
+    def __init__(self, path: str | Path, comm: MPI.Comm, *, writes: tuple[str, ...] = ()) -> None:
+        self.path = Path(os.path.abspath(os.path.expanduser(str(path))))
         self.comm = comm
         self._created: list[Path] = []
         self._lock: int | None = None
@@ -65,6 +77,7 @@ class OutputDir:
         token = None
         if comm.rank == 0:
             try:
+                _check_mounted(self.path)
                 self._created = _mkdirs(self.path)
                 self._folder_lock = _folder_lock(self.path)
                 if self._folder_lock is None:
@@ -74,17 +87,22 @@ class OutputDir:
                         "wait for it to finish, or choose another --out"
                     )
                     raise _Busy()
+                ownership.check_folder(self.path, writes=(*RESULT_FILES, *writes))
                 remove_stale_partials(self.path)
                 tmp = Path(tempfile.mkdtemp(prefix=PARTIAL_PREFIX, dir=self.path))
                 token = tmp.name
                 self._lock = _hold_lock(tmp / LOCK_FILE)
+                ownership.mark(tmp)
             except _Busy:
                 pass
+            except (ownership.OwnershipError, InputError) as err:
+                self._release()
+                self._remove_created()
+                error = str(err)
             except OSError as err:
                 self._release()
                 self._remove_created()
-                why = err.strerror or str(err)
-                error = f"output folder {str(path)!r} cannot be written: {why}"
+                error = _os_message(err, path)
         error, token = comm.bcast((error, token), root=0)
         if error:
             raise InputError(error)
@@ -116,38 +134,76 @@ class OutputDir:
         if self.comm.rank == 0:
             (self.tmp / name).write_text(json.dumps(data, indent=2, default=_jsonable) + "\n")
 
-    def commit(
-        self, *, failed: bool = False, keep_failed: bool = False, replaces: tuple[str, ...] = ()
-    ) -> None:
+    def commit(self, *, failed: bool = False, keep_failed: bool = False) -> None:
         """Rename everything into place (the summary last) and remove the temporary folder.
 
-        ``replaces``: earlier files (e.g. :data:`RESULT_FILES`) removed if this commit does not
-        bring them.  ``failed``: the run did not converge; fields written during it (e.g. the
-        series) are dropped, or with ``keep_failed`` renamed to ``*.FAILED.xdmf``.  SIGINT and
-        SIGTERM wait until the renaming is done."""
+        Only what warpweft wrote is replaced or removed (solver/ownership.py): a converged
+        commit removes the files of an earlier result that it does not bring again, a failed
+        one (``failed``) only the record of an earlier failure; its fields (e.g. the series)
+        are dropped, or with ``keep_failed`` renamed to ``*.FAILED.xdmf``.  Signals wait until
+        the renaming is done, and then the new result stands: the commit is the run's end.
+        If the launcher that started the run is gone (``kill -9``), nothing is committed."""
         self.comm.barrier()
+        error = None
         if self.comm.rank == 0:
-            with _signals_deferred():
-                if failed:
-                    _mark_failed(self.tmp, keep=keep_failed)
-                names = sorted(
-                    (n for n in os.listdir(self.tmp) if n != LOCK_FILE),
-                    key=lambda n: (n == SUMMARY_FILE, n.endswith(".xdmf"), n),
+            try:
+                if _launcher_gone():
+                    error = "gone"
+                else:
+                    with _signals_deferred(redeliver=False) as held:
+                        self._commit(failed=failed, keep_failed=keep_failed)
+                    if held:
+                        name = signal.Signals(held[0]).name
+                        sys.stderr.write(
+                            f"warpweft: note: {name} arrived while the result was being "
+                            "committed; the new result is complete\n"
+                        )
+            except (ownership.OwnershipError, InputError) as err:
+                error = str(err)
+            except OSError as err:
+                error = _os_message(err, self.path)
+            if error:
+                self.abandon()
+        error = self.comm.bcast(error, root=0)
+        if error == "gone":
+            raise LauncherGone()
+        if error:
+            raise InputError(error)
+
+    def _commit(self, *, failed: bool, keep_failed: bool) -> None:
+        if failed:
+            _mark_failed(self.tmp, keep=keep_failed)
+        names = sorted(
+            (n for n in os.listdir(self.tmp) if n not in (LOCK_FILE, ownership.MARKER_FILE)),
+            key=lambda n: (n == SUMMARY_FILE, n.endswith(".xdmf"), n),
+        )
+        old = ownership.read_manifest(self.path) or {}
+        mine = {n: fp for n, fp in old.items() if ownership.owned(self.path, n, old)}
+        for name in names:
+            there = self.path / name
+            if (there.exists() or there.is_symlink()) and name not in mine:
+                raise ownership.OwnershipError(
+                    f"output folder {str(self.path)!r} holds {name}, which warpweft did not "
+                    "write (or which was changed since); nothing was replaced"
                 )
-                if SUMMARY_FILE in names:  # incomplete from here on, until the new one lands
-                    (self.path / SUMMARY_FILE).unlink(missing_ok=True)
-                for name in names:
-                    if name != SUMMARY_FILE:
-                        if (self.path / name).is_dir():  # an ADIOS2 .bp folder
-                            _remove(self.path / name)
-                        os.replace(self.tmp / name, self.path / name)
-                for stale in sorted(set(replaces) - set(names)):
-                    _remove(self.path / stale)
-                if SUMMARY_FILE in names:
-                    os.replace(self.tmp / SUMMARY_FILE, self.path / SUMMARY_FILE)
-                shutil.rmtree(self.tmp, ignore_errors=True)
-                self._release()
-        self.comm.barrier()
+        new = {n: ownership.fingerprint(self.tmp / n) for n in names}
+        stale = [n for n in mine if n not in new and (not failed or n in FAILED_FILES)]
+        ownership.write_manifest(self.path, {**mine, **new})  # before anything lands
+        if SUMMARY_FILE in names:  # incomplete from here on, until the new one lands
+            (self.path / SUMMARY_FILE).unlink(missing_ok=True)
+        for name in names:
+            if name != SUMMARY_FILE:
+                if (self.path / name).is_dir() and not (self.path / name).is_symlink():
+                    _remove(self.path / name)  # an ADIOS2 .bp folder of ours
+                os.replace(self.tmp / name, self.path / name)
+        for name in stale:
+            _remove(self.path / name)
+        if SUMMARY_FILE in names:
+            os.replace(self.tmp / SUMMARY_FILE, self.path / SUMMARY_FILE)
+        kept = {n: fp for n, fp in mine.items() if n not in stale}
+        ownership.write_manifest(self.path, {**kept, **new})
+        shutil.rmtree(self.tmp, ignore_errors=True)
+        self._release()
 
     def discard(self) -> None:
         """Remove what this run wrote (collective: bad input found on every rank)."""
@@ -183,6 +239,55 @@ class _Busy(Exception):
     """Another run holds the output folder's lock."""
 
 
+class LauncherGone(KeyboardInterrupt):
+    """The launcher that started this run died (``kill -9``): nothing may be committed."""
+
+    signum = signal.SIGHUP
+
+
+def _launcher_gone() -> bool:
+    """Whether the launcher's lease (``$WARPWEFT_LEASE``, flocked while it lives) is free."""
+    lease = os.environ.get(LEASE_ENV)
+    if not lease:
+        return False
+    try:
+        fd = os.open(lease, os.O_RDONLY)
+    except OSError:
+        return True  # the launcher removed it on its way out
+    try:  # the launcher holds a shared lock while it lives: an exclusive one fails then
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        return False
+    finally:
+        os.close(fd)
+    return True
+
+
+def _check_mounted(path: Path) -> None:
+    """In the launcher's container, a folder outside its host mounts would not reach the host."""
+    mounts = [m for m in os.environ.get(MOUNTS_ENV, "").split("\n") if m]
+    if not mounts:
+        return
+    real = Path(os.path.realpath(path))
+    if not any(real == Path(m) or Path(m) in real.parents for m in mounts):
+        raise InputError(
+            f"{str(path)!r} is not in a host folder mounted into this container, so nothing "
+            f"written there would reach the host; save below {' or '.join(mounts)}"
+        )
+
+
+def _os_message(err: OSError, path: str | Path) -> str:
+    """One line for an OSError while writing into the output folder."""
+    import errno
+
+    if err.errno == errno.ENOSPC:
+        return f"no space left on device in output folder {str(path)!r}; earlier results kept"
+    if err.errno == errno.EDQUOT:
+        return f"disk quota exceeded in output folder {str(path)!r}; earlier results kept"
+    why = err.strerror or str(err)
+    return f"output folder {str(path)!r} cannot be written: {why}"
+
+
 PARTIAL_PREFIX = ".partial-"
 LOCK_FILE = ".lock"
 STALE_UNLOCKED_S = 60.0  # a .partial-* without a lock file this old is a crashed run's
@@ -198,9 +303,11 @@ def _h5(name: str) -> str:
     return os.path.splitext(name)[0] + ".h5"
 
 
-# Every file a converged run may leave in its folder; its commit removes those it did not write.
+# Every file a run may leave in its folder: one of these names that is there and is not
+# warpweft's refuses the folder up front (solver/ownership.py), before anything is solved.
 RESULT_FILES = tuple(
-    [SUMMARY_FILE, FAILED_SUMMARY_FILE, CHECKPOINT_FILE, RESTART_DIR, *VTX_FILES.values()]
+    [SUMMARY_FILE, FAILED_SUMMARY_FILE, CHECKPOINT_FILE, *VTX_FILES.values()]
+    + [RESTART_DIR, f"{RESTART_DIR}.new", f"{RESTART_DIR}.old"]
     + [
         f
         for x in (FIELDS_FILE, SERIES_FILE, *STEP_SERIES_FILES.values())
@@ -256,11 +363,33 @@ def _mkdirs(path: Path) -> list[Path]:
 def _folder_lock(folder: Path) -> int | None:
     """An exclusive flock on ``folder/.lock``, or None if another run holds it.
 
-    The holder unlinks the file when it is done; a run that locked a file just unlinked (its
-    inode no longer the one at the path) tries again on the new file."""
+    The lock file carries warpweft's text (:data:`ownership.LOCK_TEXT`), written before it
+    appears (a hard link of a finished file), so a ``.lock`` without it is someone else's and
+    is refused.  The holder unlinks the file when it is done; a run that locked a file just
+    unlinked (its inode no longer the one at the path) tries again on the new file."""
     path = folder / LOCK_FILE
     for _ in range(100):
-        fd = os.open(path, os.O_CREAT | os.O_RDWR, 0o644)
+        if not (path.exists() or path.is_symlink()):
+            fd_new, draft = tempfile.mkstemp(prefix=".lock-", dir=folder)
+            try:
+                os.write(fd_new, ownership.LOCK_TEXT.encode())
+                os.close(fd_new)
+                with contextlib.suppress(FileExistsError):
+                    os.link(draft, path)
+            finally:
+                os.unlink(draft)
+        if not ownership.is_lock(path):
+            if not (path.exists() or path.is_symlink()):
+                continue  # unlinked by its holder just now
+            kind = "a folder" if path.is_dir() and not path.is_symlink() else "a file"
+            raise InputError(
+                f"{path} is {kind} that warpweft did not make (its runs' lock file has that "
+                "name); move it away or choose another --out"
+            )
+        try:
+            fd = os.open(path, os.O_RDWR | os.O_NOFOLLOW)
+        except FileNotFoundError:
+            continue
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
@@ -283,22 +412,26 @@ def _hold_lock(path: Path) -> int:
 
 
 def remove_stale_partials(path: Path) -> list[Path]:
-    """Remove the ``.partial-*`` folders of runs that died (their lock is free), and the
-    folder's ``.lock`` if no run holds it; keep a live run's."""
+    """Remove the ``.partial-*`` folders of warpweft runs that died (their marker proves them
+    warpweft's, and their lock is free), and the folder's ``.lock`` if it is warpweft's and no
+    run holds it; keep a live run's, and anything without the marker."""
     removed = []
     folder_lock = Path(path) / LOCK_FILE
-    if folder_lock.is_file():
-        fd = _folder_lock(Path(path))  # None while a run (this one included) holds it
+    if ownership.is_lock(folder_lock):
+        try:
+            fd = _folder_lock(Path(path))  # None while a run (this one included) holds it
+        except (InputError, OSError):
+            fd = None
         if fd is not None:
             folder_lock.unlink(missing_ok=True)
             os.close(fd)
     for tmp in Path(path).glob(f"{PARTIAL_PREFIX}*"):
         try:
-            if not tmp.is_dir():
-                continue
+            if not ownership.is_marked(tmp):
+                continue  # not one of ours (or one whose marker is still being written)
             lock = tmp / LOCK_FILE
             if lock.exists():
-                fd = os.open(lock, os.O_RDWR)
+                fd = os.open(lock, os.O_RDWR | os.O_NOFOLLOW)
                 try:
                     fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
                 except BlockingIOError:
@@ -331,25 +464,27 @@ def _mark_failed(tmp: Path, *, keep: bool) -> None:
 
 
 @contextlib.contextmanager
-def _signals_deferred():
-    """SIGINT and SIGTERM are held back inside this block and handled as usual afterwards.
+def _signals_deferred(*, redeliver: bool = True):
+    """SIGINT, SIGTERM and SIGHUP are held back inside this block (it yields the list of
+    those that arrived).  With ``redeliver`` they are handled as usual afterwards; without, the
+    block's work stands and the caller says so (a commit that completed is the run's end).
 
     Python-level handlers, not a signal mask: MPI's threads would take a masked signal."""
     held: list[int] = []
     old = {}
     try:
-        for sig in (signal.SIGINT, signal.SIGTERM):
+        for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
             handler = signal.getsignal(sig)
             if handler not in (signal.SIG_IGN, None):
                 old[sig] = signal.signal(sig, lambda signum, frame: held.append(signum))
     except ValueError:  # not the main thread: nothing to defer
         pass
     try:
-        yield
+        yield held
     finally:
         for sig, handler in old.items():
             signal.signal(sig, handler)
-        if held:
+        if held and redeliver:
             handler = old[held[0]]
             if callable(handler):
                 handler(held[0], None)

@@ -15,6 +15,11 @@ from mpi4py import MPI
 ROOT = Path(__file__).resolve().parent.parent
 collect_ignore = ["launcher"]  # the launcher's own tests run on the host (tests/launcher/run.py)
 COUNTS_ENV = "WARPWEFT_COUNTS_FILE"  # set by `warpweft test`: where rank 0 writes the counts
+# The tests write into scratch folders on purpose, also when pytest runs in `./warpweft shell`
+# (where results outside the host's mounts are refused, solver/results.py), and they are not
+# a launcher whose lease a commit should check.
+os.environ.pop("WARPWEFT_MOUNTS", None)
+os.environ.pop("WARPWEFT_LEASE", None)
 
 
 def pytest_configure(config: pytest.Config) -> None:

@@ -8,13 +8,14 @@ from __future__ import annotations
 
 import os
 import re
+import time
 from pathlib import Path
 
 import pytest
 from dolfinx import fem, io, mesh
 from mpi4py import MPI
 
-from solver import results
+from solver import ownership, results
 from solver.config import InputError
 
 
@@ -41,54 +42,128 @@ def _field(comm: MPI.Comm) -> tuple[fem.Function, mesh.Mesh]:
 
 
 def _earlier(folder: Path, comm: MPI.Comm, names: list[str]) -> None:
+    """An earlier warpweft result holding ``names`` (committed, so in the manifest)."""
+    od = results.OutputDir(folder, comm)
     if comm.rank == 0:
-        folder.mkdir(parents=True, exist_ok=True)
         for name in names:
-            (folder / name).write_text(f"earlier {name}\n")
+            (od.tmp / name).write_text(f"earlier {name}\n")
+    od.commit(failed=results.SUMMARY_FILE not in names)
+
+
+def _user_file(path: Path, comm: MPI.Comm, text: str = "the user's\n") -> None:
+    if comm.rank == 0:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(text)
     comm.barrier()
+
+
+MANIFEST = ownership.MANIFEST_FILE
 
 
 def test_commit_replaces_the_result_set(shared: Path, comm: MPI.Comm) -> None:
     out = shared / "out"
-    _earlier(out, comm, ["summary.json", "fields.FAILED.xdmf", "fields.FAILED.h5", "notes.txt"])
+    _earlier(out, comm, ["summary.json", "fields.FAILED.xdmf", "fields.FAILED.h5"])
+    _user_file(out / "notes.txt", comm)
     f, domain = _field(comm)
     od = results.OutputDir(out, comm)
     od.write_fields([f], domain)
     od.write_json(results.SUMMARY_FILE, {"converged": True})
-    od.commit(replaces=results.RESULT_FILES)
+    od.commit()
     # the stale failed fields are gone, the user's own file is kept, no .partial-* remains
-    assert _listing(out, comm) == ["fields.h5", "fields.xdmf", "notes.txt", "summary.json"]
+    assert _listing(out, comm) == [
+        MANIFEST,
+        "fields.h5",
+        "fields.xdmf",
+        "notes.txt",
+        "summary.json",
+    ]
     with io.XDMFFile(comm, out / "fields.xdmf", "r") as xdmf:
         back = xdmf.read_mesh()
     cells = back.topology.index_map(2).size_global
     assert cells == domain.topology.index_map(2).size_global == 12
+    entries = ownership.read_manifest(out)
+    assert sorted(entries) == ["fields.h5", "fields.xdmf", "summary.json"]
 
 
-@pytest.mark.parametrize("keep", [False, True], ids=["dropped", "kept"])
-def test_failed_commit(shared: Path, comm: MPI.Comm, keep: bool) -> None:
-    """Fields written during a failed run (e.g. the series) never appear under their own name;
-    with keep_failed they become *.FAILED.xdmf, still readable (the HDF5 name rewritten).  The
-    earlier run's results stay as they were, and the failure's record lands beside them."""
-    out = shared / "out"
-    _earlier(out, comm, ["summary.json", "fields.xdmf", "fields.h5"])
-    f, domain = _field(comm)
-    od = results.OutputDir(out, comm)
-    od.write_fields([f], domain, name=results.SERIES_FILE)
-    od.write_json(results.FAILED_SUMMARY_FILE, {"converged": False})
-    od.commit(failed=True, keep_failed=keep, replaces=results.FAILED_FILES)
-    series_failed = results.failed_name(results.SERIES_FILE)
-    expected = ["summary.json", "fields.xdmf", "fields.h5", results.FAILED_SUMMARY_FILE]
-    if keep:
-        expected += [series_failed, series_failed.replace(".xdmf", ".h5")]
-    assert _listing(out, comm) == sorted(expected)
+def test_a_folder_of_the_users_is_refused(shared: Path, comm: MPI.Comm) -> None:
+    """A non-empty folder that holds no warpweft result: one line naming it and what is in
+    it, nothing written, nothing removed (the user's restart/ and pictures stay)."""
+    out = shared / "userproj"
+    _user_file(out / "restart" / "notes.txt", comm)
+    _user_file(out / "adapted_mesh.png", comm, "png")
+    _user_file(out / "mydata.csv", comm, "1,2\n")
+    with pytest.raises(InputError, match=r"not empty and holds no warpweft result \(adapted_mesh"):
+        results.OutputDir(out, comm)
+    assert _listing(out, comm) == ["adapted_mesh.png", "mydata.csv", "restart"]
     if comm.rank == 0:
+        assert (out / "restart" / "notes.txt").read_text() == "the user's\n"
+
+
+def test_a_replaced_or_edited_file_is_the_users(shared: Path, comm: MPI.Comm) -> None:
+    """A result file that the user edited after the run is theirs: the next commit refuses to
+    replace it, in one line, and leaves the folder as it was."""
+    out = shared / "out"
+    _earlier(out, comm, ["summary.json", "fields.xdmf"])
+    _user_file(out / "fields.xdmf", comm, "my own edit\n")
+    with pytest.raises(InputError, match="holds fields.xdmf, which warpweft did not write"):
+        results.OutputDir(out, comm)
+    if comm.rank == 0:
+        assert (out / "fields.xdmf").read_text() == "my own edit\n"
         assert (out / "summary.json").read_text() == "earlier summary.json\n"
-    if keep:
-        text = (out / series_failed).read_text()
-        assert "outer_iterations.FAILED.h5:" in text and "outer_iterations.h5:" not in text
-        with io.XDMFFile(comm, out / series_failed, "r") as xdmf:
-            back = xdmf.read_mesh()
-        assert back.topology.index_map(2).size_global == 12
+
+
+def test_a_file_added_to_a_result_folder_of_ours_is_kept(shared: Path, comm: MPI.Comm) -> None:
+    """A file the user put inside one of our folders makes that folder theirs: a later
+    result neither removes nor replaces it."""
+    out = shared / "out"
+    od = results.OutputDir(out, comm)
+    if comm.rank == 0:
+        (od.tmp / results.RESTART_DIR).mkdir()
+        (od.tmp / results.RESTART_DIR / "state.json").write_text("{}")
+        (od.tmp / "summary.json").write_text("{}")
+    od.commit()
+    _user_file(out / results.RESTART_DIR / "notes.txt", comm)
+    with pytest.raises(InputError, match="holds restart"):
+        results.OutputDir(out, comm)
+    if comm.rank == 0:
+        assert (out / results.RESTART_DIR / "notes.txt").is_file()
+
+
+def test_foreign_markers_are_not_removed(shared: Path, comm: MPI.Comm) -> None:
+    """A .partial-* or a .lock that warpweft did not make is never removed, however old; a
+    .lock folder gets a line that names it."""
+    out = shared / "out"
+    _earlier(out, comm, ["summary.json"])
+    _user_file(out / ".partial-mine" / "data.txt", comm)
+    if comm.rank == 0:
+        old = time.time() - 3600
+        os.utime(out / ".partial-mine", (old, old))
+    comm.barrier()
+    od = results.OutputDir(out, comm)
+    od.write_json(results.SUMMARY_FILE, {"converged": True})
+    od.commit()
+    assert ".partial-mine" in _listing(out, comm)
+    if comm.rank == 0:
+        (out / ".lock").mkdir()
+    comm.barrier()
+    with pytest.raises(InputError, match=r"\.lock is a folder that warpweft did not make"):
+        results.OutputDir(out, comm)
+    assert ".lock" in _listing(out, comm)
+
+
+def test_a_stale_partial_of_ours_is_removed(shared: Path, comm: MPI.Comm) -> None:
+    """A run killed with -9 leaves its marked .partial-*: the next run removes it."""
+    out = shared / "out"
+    dead = results.OutputDir(out, comm)
+    name = dead.tmp.name
+    if comm.rank == 0:  # what kill -9 leaves: the partial folder, its lock released
+        os.close(dead._lock)
+        os.close(dead._folder_lock)
+        dead._lock = dead._folder_lock = None
+    comm.barrier()
+    again = results.OutputDir(out, comm)
+    assert name not in _listing(out, comm)
+    again.discard()
 
 
 @pytest.mark.parametrize("depth", [1, 3])
@@ -120,11 +195,11 @@ def test_one_run_at_a_time(shared: Path, comm: MPI.Comm) -> None:
     with pytest.raises(InputError, match="in use by another run"):
         results.OutputDir(out, comm)
     first.write_json(results.SUMMARY_FILE, {"converged": True})
-    first.commit(replaces=results.RESULT_FILES)
-    assert _listing(out, comm) == ["summary.json"]
+    first.commit()
+    assert _listing(out, comm) == [MANIFEST, "summary.json"]
     second = results.OutputDir(out, comm)
     second.discard()
-    assert _listing(out, comm) == ["summary.json"]
+    assert _listing(out, comm) == [MANIFEST, "summary.json"]
 
 
 def test_series_writer_writes_one_time_per_call(shared: Path, comm: MPI.Comm) -> None:

@@ -21,7 +21,7 @@ import pytest
 from conftest import ROOT, cli
 from mpi4py import MPI
 
-from solver import postprocess, results
+from solver import ownership, postprocess, results
 
 SERIAL = pytest.mark.serial_only  # the tests that start their own processes
 
@@ -32,7 +32,13 @@ HEAD = {"schema_version", "versions", "created"}  # every summary starts with th
 
 
 def snapshot(folder: Path) -> dict[str, bytes]:
-    return {str(p.relative_to(folder)): p.read_bytes() for p in folder.rglob("*") if p.is_file()}
+    """The results under ``folder`` with their bytes; the manifest aside (a failed run adds
+    its record to it)."""
+    return {
+        str(p.relative_to(folder)): p.read_bytes()
+        for p in folder.rglob("*")
+        if p.is_file() and p.name != ownership.MANIFEST_FILE
+    }
 
 
 def good_run(out: Path, *extra: str) -> dict[str, bytes]:
@@ -97,7 +103,7 @@ def test_pressure_loop_failure_exits_3(tmp_path: Path) -> None:
     assert "Traceback" not in proc.stderr and len(proc.stderr.strip().splitlines()) == 1
     for phrase in ("did not converge in 1 outer steps", "outer step 1: Newton CONVERGED", "|F| ="):
         assert phrase in proc.stderr, (phrase, proc.stderr)
-    assert sorted(os.listdir(out)) == [results.FAILED_SUMMARY_FILE]
+    assert sorted(os.listdir(out)) == [ownership.MANIFEST_FILE, results.FAILED_SUMMARY_FILE]
     summary = json.loads((out / results.FAILED_SUMMARY_FILE).read_text())
     assert summary["converged"] is False and len(summary["history"]) == 1
 
@@ -110,12 +116,12 @@ def test_keep_failed(tmp_path: Path) -> None:
     proc = cli("run", *SMALL, "--out", str(out), "--keep-failed", "-snes_max_it", "1")
     assert proc.returncode == 3, proc.stderr
     assert "fields.FAILED.xdmf" in proc.stderr
-    assert set(os.listdir(out)) == {results.FAILED_SUMMARY_FILE, *FAILED}
+    assert set(os.listdir(out)) == {ownership.MANIFEST_FILE, results.FAILED_SUMMARY_FILE, *FAILED}
     xdmf = (out / "fields.FAILED.xdmf").read_text()
     assert "fields.FAILED.h5:" in xdmf and "fields.h5:" not in xdmf
     assert json.loads((out / results.FAILED_SUMMARY_FILE).read_text())["converged"] is False
     good_run(out)
-    assert set(os.listdir(out)) == {"summary.json", *FIELDS}
+    assert set(os.listdir(out)) == {ownership.MANIFEST_FILE, "summary.json", *FIELDS}
 
 
 # --- interrupted runs ----------------------------------------------------------------------------
@@ -188,12 +194,16 @@ def test_kill_9_then_next_run_cleans_up(tmp_path: Path) -> None:
     assert results.remove_stale_partials(out) == []
     assert live.tmp.is_dir()
     live.abandon()
-    assert sorted(os.listdir(out)) == sorted({Path(k).parts[0] for k in before})
+    assert sorted(os.listdir(out)) == sorted(
+        {ownership.MANIFEST_FILE, *(Path(k).parts[0] for k in before)}
+    )
 
 
 @SERIAL
-def test_commit_defers_signals(tmp_path: Path) -> None:
-    """A SIGTERM during the renaming is held until every file is in place."""
+def test_commit_defers_signals(tmp_path: Path, capfd: pytest.CaptureFixture) -> None:
+    """A SIGTERM during the renaming is held until every file is in place, and then the new
+    result stands: the commit completed, so the run says so instead of failing after it
+    (either exit 0 with the new result, or non-zero with the old one intact)."""
     received = []
     old = signal.signal(signal.SIGTERM, lambda s, f: received.append(s))
     try:
@@ -202,9 +212,11 @@ def test_commit_defers_signals(tmp_path: Path) -> None:
             (out.tmp / name).write_text(name)
         out.write_json("summary.json", {"converged": True})
         real_replace = os.replace
+        sent = []
 
         def replace(src, dst):
-            if not received:
+            if not sent:
+                sent.append(True)
                 os.kill(os.getpid(), signal.SIGTERM)
             assert not received  # still held back
             real_replace(src, dst)
@@ -214,10 +226,16 @@ def test_commit_defers_signals(tmp_path: Path) -> None:
             out.commit()
         finally:
             os.replace = real_replace
-        assert received == [signal.SIGTERM]
+        assert sent and received == []
     finally:
         signal.signal(signal.SIGTERM, old)
-    assert sorted(os.listdir(tmp_path / "out")) == ["fields.h5", "fields.xdmf", "summary.json"]
+    assert "SIGTERM arrived while the result was being committed" in capfd.readouterr().err
+    assert sorted(os.listdir(tmp_path / "out")) == [
+        ownership.MANIFEST_FILE,
+        "fields.h5",
+        "fields.xdmf",
+        "summary.json",
+    ]
 
 
 # --- parallel safety ----------------------------------------------------------------------------
@@ -343,7 +361,7 @@ def test_series_of_a_forming_run(np: int, tmp_path: Path) -> None:
 @pytest.mark.parametrize(
     ("args", "message"),
     [
-        (("paper", "--restart", "results/none"), "--restart continues a forming run"),
+        (("paper", "--restart", "."), "--restart continues a forming run"),
         (
             ("bias-extension", "--steps", "2", "--inner", "substitution"),
             "solver.inner = 'substitution' is not available for forming runs",
