@@ -562,7 +562,7 @@ def plot(record: dict[str, Any], path: Path) -> None:
     from matplotlib.lines import Line2D
     from matplotlib.patches import Patch
 
-    from .figures import finish, pyplot
+    from .figures import finish, pyplot, sci
     from .figures.style import log_ticks
 
     plt = pyplot()
@@ -621,5 +621,12 @@ def plot(record: dict[str, Any], path: Path) -> None:
         )
     else:
         title = f"Mesh convergence of {record['case']} (h halved per level)"
+    prm = record.get("parameters", {})
+    if "material" in prm and "contact" in prm:
+        c = prm["contact"]
+        title += (
+            f": θ = {prm['material']['theta']:g}°, η = {c['eta']:g} MPa, μ = {c['mu']:g}, "
+            f"ε = {sci(c['eps'])} mm"
+        )
     fig.suptitle(title)
     finish(fig, path)

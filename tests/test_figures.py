@@ -586,7 +586,9 @@ def test_study_plots_have_one_legend_for_every_mark(tmp_path):
     assert eta["axes"][0]["ylabel"] == "slip area [% of the plate]"
     for a in eps["axes"]:
         assert a["xlabel"] == "regularisation ε [mm]"
-        assert a["xticks"] == ["$10^{-5}$", "$10^{-4}$", "$10^{-3}$"] and not a["xticks_minor"]
+        assert a["xticks"] == ["10⁻⁵", "10⁻⁴", "10⁻³"] and not a["xticks_minor"]
+    for a in eps["axes"][1:]:  # less than a decade in view: 1, 2, 5 or linear, but labelled
+        assert len(a["yticks"]) >= 2, a["yticks"]
     assert eps["axes"][2]["ylabel"].endswith("[%]")
     for name in ("eta_meshes.png", "eps_m.png"):
         assert shot[name]["legend"][:2] == ["34 × 19, h = 13.2 mm", "68 × 38, h = 6.62 mm"]

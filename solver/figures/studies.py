@@ -31,24 +31,42 @@ DISSIPATION_LABEL = "frictional dissipation ∫ μ p |u¹ − u²| dx [N mm]"
 
 
 def _log_axis(ax, axis: str = "x") -> None:
-    """Labels at the decades only, no minor tick labels: plain numbers (0.1, 1, 10, 1000) if
-    every decade in view is between 10⁻³ and 10⁴, else all as powers of ten (10⁻⁵, 10⁻⁴)."""
-    from matplotlib.ticker import Formatter, LogLocator, NullFormatter
+    """Legible log ticks: the decades if two or more are in view, else 1, 2 and 5 times them,
+    else round linear values; plain numbers (0.1, 1, 10, 1000) if the view is between 10⁻³
+    and 10⁴, else powers of ten (10⁻⁵, 2×10⁻⁵); no minor tick labels."""
+    from matplotlib.ticker import Formatter, Locator, MaxNLocator, NullFormatter
 
-    class Decades(Formatter):
+    def view(axis_) -> tuple[float, float]:
+        lo, hi = sorted(axis_.get_view_interval())
+        return max(lo, 1e-300), max(hi, 1e-300)
+
+    class Ticks(Locator):
+        def __call__(self):
+            lo, hi = view(self.axis)
+            return self.tick_values(lo, hi)
+
+        def tick_values(self, vmin, vmax):
+            lo, hi = sorted((max(vmin, 1e-300), max(vmax, 1e-300)))
+            k0, k1 = int(np.floor(np.log10(lo))), int(np.ceil(np.log10(hi)))
+            for subs in ((1.0,), (1.0, 2.0, 5.0)):
+                ticks = [m * 10.0**k for k in range(k0, k1 + 1) for m in subs]
+                inside = [t for t in ticks if lo * (1 - 1e-9) <= t <= hi * (1 + 1e-9)]
+                if len(inside) >= (2 if len(subs) == 1 else 3):
+                    return np.array(ticks)
+            return MaxNLocator(nbins=4, steps=[1, 2, 2.5, 5, 10]).tick_values(lo, hi)
+
+    class Labels(Formatter):
         def __call__(self, v, pos=None):
             if v <= 0:
                 return ""
-            k = round(float(np.log10(v)))
-            if abs(v / 10.0**k - 1) > 1e-6:
-                return ""
-            lo, hi = sorted(self.axis.get_view_interval())
-            plain = lo > 0 and 10.0**-3.5 <= lo and hi <= 10.0**4.5
-            return f"{v:g}" if plain else f"$10^{{{k}}}$"
+            lo, hi = view(self.axis)
+            if 10.0**-3.5 <= lo and hi <= 10.0**4.5:
+                return f"{v:g}"
+            return style.sci(v, digits=2, always=True)
 
     which = ax.xaxis if axis == "x" else ax.yaxis
-    which.set_major_locator(LogLocator(base=10.0, numticks=12))
-    which.set_major_formatter(Decades())
+    which.set_major_locator(Ticks())
+    which.set_major_formatter(Labels())
     which.set_minor_formatter(NullFormatter())
 
 
@@ -340,7 +358,7 @@ def eta_mesh_study_plot(
         handles.append(Line2D([], [], color="k", linestyle="--", label=f"{c:.3g} mm MPa / η"))
     fig.suptitle("The η study on meshes that halve h")
     _figure_legend(fig, handles, ncol=4)
-    style.finish(fig, path, rect=(0, 0.06, 1, 1))
+    style.finish(fig, path, rect=(0, 0.05, 1, 0.97))
 
 
 def eps_mesh_study_plot(rows: Sequence[dict[str, Any]], path: Path) -> None:
@@ -367,4 +385,4 @@ def eps_mesh_study_plot(rows: Sequence[dict[str, Any]], path: Path) -> None:
     eta = sorted({r["eta"] for r in rows})
     fig.suptitle(f"The ε study on meshes that halve h (η = {', '.join(f'{e:g}' for e in eta)} MPa)")
     _figure_legend(fig, _mesh_handles(rows) + _style_handles(), ncol=3)
-    style.finish(fig, path, rect=(0, 0.05, 1, 1))
+    style.finish(fig, path, rect=(0, 0.04, 1, 0.97))

@@ -95,15 +95,16 @@ def round_ticks(lo: float, hi: float, *, n: int = 6) -> tuple[np.ndarray, str]:
 _SUPERSCRIPT = str.maketrans("-0123456789", "⁻⁰¹²³⁴⁵⁶⁷⁸⁹")
 
 
-def sci(x: float, digits: int = 3) -> str:
+def sci(x: float, digits: int = 3, *, always: bool = False) -> str:
     """``x`` for a text: as ``%g`` between 10⁻³ and 10⁵, else ``1.5×10⁻⁵`` (``10⁻⁵`` for a
     power of ten), with Unicode superscripts.
 
     Args:
         x: the number.
         digits: significant digits of the mantissa in scientific notation.
+        always: scientific notation whatever the size (not 0).
     """
-    if x == 0 or 1e-3 <= abs(x) < 1e5:
+    if x == 0 or (1e-3 <= abs(x) < 1e5 and not always):
         return f"{x:g}"
     mantissa, exponent = f"{x:.{digits - 1}e}".split("e")
     mantissa = mantissa.rstrip("0").rstrip(".")
