@@ -82,7 +82,10 @@ def schema_rows(schema: dict, prefix: str = "") -> list[tuple[str, str, str, str
     """(key, type, required, description) for every declared key, blocks flattened with dots."""
     rows = []
     always = set(schema.get("required", []))
-    converged = set(schema.get("then", {}).get("required", []))
+    then = schema.get("then", {})
+    converged = set(then.get("required", []))
+    plate = set(then.get("else", {}).get("required", []))  # a converged run on the plate
+    drape = set(then.get("then", {}).get("required", []))  # a converged draping run
     failed = set(schema.get("else", {}).get("required", []))
     for key, spec in schema.get("properties", {}).items():
         name = f"{prefix}{key}"
@@ -92,6 +95,10 @@ def schema_rows(schema: dict, prefix: str = "") -> list[tuple[str, str, str, str
             need = "always"
         elif key in converged:
             need = "converged"
+        elif key in plate:
+            need = "converged, plate"
+        elif key in drape:
+            need = "converged, draping"
         elif key in failed:
             need = "failed"
         else:
