@@ -33,20 +33,59 @@ The Python API (:mod:`solver.api`): ``solver.run(case, **overrides) -> Result``,
 ``solver`` is light: DOLFINx is imported when the API is first used.
 """
 
+import sys
 from importlib import resources
 
 __version__ = "0.1.0"
 __all__ = ["InputError", "Result", "load", "run"]
+DISTRIBUTION = "warpweft-fenicsx"  # the name on the package index (`warpweft` is taken there)
 
 _LAZY = {"run": "api", "load": "api", "Result": "api", "InputError": "config"}
+
+# the stack that pip cannot install by itself: DOLFINx and what comes with it
+STACK = ("dolfinx", "basix", "ufl", "ffcx", "petsc4py", "mpi4py")
+
+
+def missing_stack(name: str) -> str:
+    """The one line that says where DOLFINx comes from, when ``name`` does not import."""
+    return (
+        f"warpweft: error: {name} does not import here; warpweft needs DOLFINx >= 0.9: run it in "
+        "the container (./warpweft from a checkout), or install Debian's python3-dolfinx "
+        "(Debian 13, Ubuntu 24.04) or conda-forge's fenics-dolfinx, then `pip install --no-deps .`"
+    )
+
+
+def _stack_module(err: ModuleNotFoundError) -> str | None:
+    root = (err.name or "").split(".")[0]
+    return root if root in STACK else None
 
 
 def __getattr__(name: str):
     if name in _LAZY:
         import importlib
 
-        return getattr(importlib.import_module(f".{_LAZY[name]}", __name__), name)
+        try:
+            module = importlib.import_module(f".{_LAZY[name]}", __name__)
+        except ModuleNotFoundError as err:
+            if (missing := _stack_module(err)) is None:
+                raise
+            raise ModuleNotFoundError(missing_stack(missing), name=missing) from None
+        return getattr(module, name)
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def main(argv: list[str] | None = None) -> int:
+    """The ``warpweft`` console script: :func:`solver.cli.main`, and one line naming the install
+    routes when DOLFINx (or the rest of its stack) does not import."""
+    from .cli import main as cli_main
+
+    try:
+        return cli_main(argv)
+    except ModuleNotFoundError as err:
+        if (missing := _stack_module(err)) is None:
+            raise
+        sys.stderr.write(missing_stack(missing) + "\n")
+        return 1
 
 
 def known_cases() -> list[str]:
