@@ -20,6 +20,7 @@ Dörfler marking, adaptive refinement), :mod:`solver.forming` (finite strains, l
 steps), :mod:`solver.draping` (the blank formed in space over a punch), :mod:`solver.fishnet`
 (the pin-jointed net, the kinematic check), :mod:`solver.postprocess` (the figures of merit of
 summary.json, the fields), :mod:`solver.results` (the result folder, written atomically),
+:mod:`solver.ownership` (what warpweft wrote in a folder: its manifest),
 :mod:`solver.figures` (the pictures), :mod:`solver.reference` (closed forms for verification),
 :mod:`solver.config` (the TOML cases), :mod:`solver.compat` (the gmsh → DOLFINx conversion),
 :mod:`solver.partition` (the cells' distribution over the ranks),
