@@ -173,7 +173,7 @@ def eps_study_plot(rows: Sequence[dict[str, Any]], path: Path) -> None:
     a.set_title(f"The slip zone, at {_point_set(rows)}", fontsize=11)
     b.set_ylabel(DISSIPATION_LABEL)
     b.set_title("The dissipation", fontsize=11)
-    c.set_ylabel(f"change of the reaction Rₓ from ε = {eps_min:g} mm [%]")
+    c.set_ylabel(f"change of the reaction Rₓ from ε = {style.sci(eps_min)} mm [%]")
     c.set_title("The reaction at x = L", fontsize=11)
     for ax in (a, b, c):
         ax.set_xlabel(EPS_LABEL)
