@@ -599,6 +599,8 @@ def plot(record: dict[str, Any], path: Path) -> None:
         ax.ticklabel_format(axis="y", style="plain", useOffset=False)
         ax.invert_xaxis()
         log_ticks(ax, x, fmt="%.3g")
+        if steps and all(abs(row["dt"] * row["steps"] - 1.0) < 1e-9 for row in rows):
+            ax.set_xticks(x, labels=[f"1/{row['steps']}" for row in rows])  # Δt = 1/steps
         ax.tick_params(axis="x", labelsize=8)
         top = ax.secondary_xaxis("top")
         top.set_xticks(x, labels=names, fontsize=7)
@@ -606,8 +608,9 @@ def plot(record: dict[str, Any], path: Path) -> None:
         top.set_xlabel("load steps" if steps else "mesh", fontsize=8)
         ax.grid(True, which="major", alpha=0.3)
     free = axes.ravel()[len(qs) :]
-    for ax in free:
-        ax.set_axis_off()
+    free[0].set_axis_off()  # the legend's panel
+    for ax in free[1:]:
+        ax.set_visible(False)
     handles = [
         Line2D([], [], color=colour, marker="o", label="load-step levels" if steps else "meshes"),
         Line2D([], [], color=band, linestyle="--", label="Richardson extrapolation"),

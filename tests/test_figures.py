@@ -528,6 +528,37 @@ def test_convergence_plot_reads_in_words_and_percent(tmp_path):
     png_is_a_picture(tmp_path / "convergence.png")
 
 
+def test_convergence_plot_of_the_load_steps_labels_dt_as_fractions(tmp_path):
+    from solver import convergence
+
+    if MPI.COMM_WORLD.rank > 0:
+        return
+    qs = ["force", "slip_fraction"]
+    rows = [
+        {"steps": n, "dt": 1.0 / n, "force": 4880 - 1 / n, "slip_fraction": 0.29}
+        for n in (8, 16, 32, 64)
+    ]
+    record = {
+        "case": "bias-extension",
+        "nx": 12,
+        "ny": 6,
+        "quantities": qs,
+        "steps_levels": rows,
+        "observed_order": {"force": 1.0, "slip_fraction": None},
+        "extrapolated": {q: {"asymptotic": True, "value": 1.0, "error_estimate": 0.1} for q in qs},
+    }
+    with figures.recording() as records:
+        convergence.plot(record, tmp_path / "convergence.png")
+    (picture,) = records
+    *panels, legend = picture["axes"]
+    assert legend["legend"][0] == "load-step levels"
+    for a in panels:
+        assert a["xlabel"] == "load increment Δt [-]"
+        assert sorted(a["xticks"]) == sorted(["1/8", "1/16", "1/32", "1/64"])
+    assert [a["ylabel"] for a in panels] == ["pull force F [N]", "slip area of the step [%]"]
+    assert [a["title"] for a in panels] == ["observed order 1.00", "unchanged"]
+
+
 def _study_rows(meshes=((34, 19, 13.24),)):
     rows = []
     for nx, ny, h in meshes:
