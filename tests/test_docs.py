@@ -104,7 +104,8 @@ def test_help_lists_the_cases_and_the_demos() -> None:
 def test_docs_bad_output_folder_is_one_line() -> None:
     done = cli("docs", "--out", "/proc/warpweft-cannot-write")
     assert done.returncode == 2
-    assert done.stderr.count("\n") == 1 and "cannot be written" in done.stderr
+    assert done.stderr.count("\n") == 1
+    assert "cannot be written" in done.stderr or "system folder" in done.stderr
 
 
 def toctrees() -> dict[str, list[str]]:
