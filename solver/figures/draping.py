@@ -10,8 +10,9 @@
   e.g. by :func:`hemisphere_tools`).
 
 A snapshot (``shot``) is a dict of arrays on rank 0: ``points`` (n, 3) mm, ``cells`` (m, 3|4),
-per cell ``gamma`` [deg], ``slip`` [mm], ``pressure`` [MPa], and optionally ``tool_pressure``
-[MPa] and ``contact`` (bool, in contact with the punch; default ``tool_pressure > 0``).
+per cell ``gamma`` [deg], ``slip`` [mm], ``pressure`` [MPa] (the interlayer p), and optionally
+``tool_pressure`` [MPa] (the tools' contact pressure, summed over the tools) and ``contact``
+(bool, in contact with the punch; default ``tool_pressure > 0``).
 A tool is a dict ``{"name", "points" (n, 3), "faces" (m, 3)}``, in the blank's coordinates.
 """
 
@@ -46,7 +47,7 @@ FORMED_FIGURES = {  # shot key: (file name, colour-bar title)
     "pressure": ("formed_pressure.png", "interlayer\npressure p [MPa]"),
 }
 TOOL_PRESSURE_FIGURE = "formed_tool_pressure.png"
-TOOL_PRESSURE_TITLE = "tool contact\npressure p_t [MPa]"
+TOOL_PRESSURE_TITLE = "tool contact\npressure [MPa]"
 MOULD_FIGURE = "formed_on_mould.png"
 SHEAR_FLOOR = 1e-3  # degrees: the shear map's half range is at least this (below: round-off)
 CONTACT_COLOUR = "#111111"
@@ -54,8 +55,9 @@ NAMES = {
     "gamma": "Shear angle γ between the yarns",
     "slip": "Slip |u¹ − u²| between the layers",
     "pressure": "Interlayer pressure p between the layers",
-    "tool_pressure": "Contact pressure p_t of the tools on the blank",
+    "tool_pressure": "Contact pressure of the tools (punch, die, holder) on the blank",
 }
+SYMBOLS = {"slip": "|u¹ − u²|", "pressure": "p", "tool_pressure": "the tools' pressure"}
 
 
 def draping_figures(
@@ -227,10 +229,10 @@ def formed_picture(
     if signed:
         fixed = "fixed" if shear_range is not None else "max |γ|"
         notes.append(
-            f"γ {span}; colours over ±{shown[1]:g}° ({fixed}), red: the yarns close up (γ > 0)"
+            f"γ {span}; colours over ±{shown[1]:.3g}° ({fixed}), red: the yarns close up (γ > 0)"
         )
     else:
-        notes.append(f"{NAMES[field].split(' ')[0].lower()} {span}")
+        notes.append(f"{SYMBOLS[field]} {span}")
     scene.finish_bar(pl, *(shown if signed else (lo, hi)))
     scene.add_text(pl, f"{NAMES[field]}  ({title})")
     scene.add_text(pl, "\n".join(notes), position="lower_left", size=12)
@@ -291,7 +293,9 @@ def mould_picture(
     shades = {"punch": ("#5d6d7e", 0.35), "die": ("#95a5a6", 0.15), "holder": ("#95a5a6", 0.15)}
     names = []
     size = float(np.ptp(grid.points, axis=0).max())
-    lift = {"die": 0.004 * size, "holder": -0.004 * size}  # off the flat flange: no z-fighting
+    # drawn a little off the blank, which lies on them (and into them by the penalty's
+    # penetration): the rings off the flat flange, the punch below the formed dome
+    lift = {"die": 0.004 * size, "holder": -0.004 * size, "punch": -0.008 * size}
     for tool in tools:
         faces = np.asarray(tool["faces"], dtype=np.int64)
         points = np.array(tool["points"], dtype=float)
@@ -304,7 +308,7 @@ def mould_picture(
     scene.add_text(pl, f"The formed blank over the tools  ({title})")
     scene.add_text(
         pl,
-        f"colours: the shear angle γ over ±{shown[1]:g}°; grey, translucent: " + ", ".join(names),
+        f"colours: the shear angle γ over ±{shown[1]:.3g}°; grey, translucent: " + ", ".join(names),
         position="lower_left",
         size=12,
     )
