@@ -405,6 +405,12 @@ def test_bar_ticks_of_a_constant_field_say_so():
     assert figures.symmetric_range(np.array([-0.3, 1.2])) == (-1.2, 1.2)
     assert figures.symmetric_range(np.array([4.54e-12]), floor=1e-3) == (-1e-3, 1e-3)
     assert figures.symmetric_range(np.array([3.0]), 40.0) == (-40.0, 40.0)
+    fig, ax = figures.pyplot().subplots()
+    image = ax.imshow([[0.0, 7.055e-9]])
+    bar = figures.style.colour_bar(fig, image, label="slip [mm]", lo=0.0, hi=7.055e-9, cax=None)
+    assert bar.ax.get_ylabel() == "slip [10⁻⁹ mm]"  # not ticks of "2e-09"
+    assert [t.get_text() for t in bar.ax.get_yticklabels()] == ["0", "2", "4", "6"]
+    figures.pyplot().close(fig)
     assert [figures.sci(x) for x in (1e-5, 2.5e-6, 0.3, 1870.0, -1e-5)] == [
         "10⁻⁵",
         "2.5×10⁻⁶",

@@ -308,6 +308,9 @@ def _slip_panel(fig, ax, data: Gathered) -> str:
         note = f"|u¹ − u²| < ε = {style.sci(data.eps)} mm {where}: no stick/slip boundary"
         ax.text(0.0, -0.16, note, transform=ax.transAxes, fontsize=9, va="top")
     ax.plot(*_outline(data), color="black", linewidth=1)
+    (x0, y0), (x1, y1) = data.points.min(axis=0), data.points.max(axis=0)
+    ax.set_xlim(x0, x1)
+    ax.set_ylim(y0, y1)
     _plan_axes(ax)
     style.colour_bar(fig, mappable, label=SLIP_LABEL, lo=lo, hi=hi, n=6, cax=_bar_axes(ax))
     return note

@@ -333,7 +333,15 @@ def colour_bar(fig, mappable, *, label: str, lo: float, hi: float, n: int = 6, *
         kwargs: for ``Figure.colorbar`` (``ax``, ``shrink``, ...).
     """
     bar = fig.colorbar(mappable, **kwargs)
-    ticks, labels, note = bar_ticks(lo, hi, n=n)
+    ticks, fmt, note = bar_format(lo, hi, n=n)
+    labels = [fmt % t for t in ticks]
+    if fmt.endswith("e") and not note:  # 2e-09, 4e-09: write 2, 4 and 10⁻⁹ in the unit
+        power = int(np.floor(np.log10(np.abs(ticks).max()) + 1e-9))
+        step = float(np.diff(ticks).min()) / 10.0**power if len(ticks) > 1 else 1.0
+        decimals = max(0, -int(np.floor(np.log10(step) + 1e-9)))
+        labels = [f"{t / 10.0**power:.{decimals}f}" for t in ticks]
+        scale = "10" + str(power).translate(_SUPERSCRIPT)
+        label = label.replace("[", f"[{scale} ", 1) if "[" in label else f"{label} (×{scale})"
     bar.set_ticks(ticks, labels=labels)
     bar.minorticks_off()
     bar.set_label(f"{label} ({note})" if note else label)
