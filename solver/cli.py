@@ -625,12 +625,10 @@ def cmd_run(args: argparse.Namespace, extra: list[str]) -> int:
         out = results.OutputDir(out_dir, comm, writes=figures.RUN_FIGURES)
     except config.InputError as err:
         return _fail(str(err), EXIT_INPUT) if comm.rank == 0 else EXIT_INPUT
-    if comm.rank == 0 and config.shipped_name(args.case) and os.path.lexists(args.case):
-        kind = "folder" if os.path.isdir(args.case) else "file"
-        sys.stderr.write(
-            f"warpweft: note: {args.case!r} is the shipped case; the local {kind} of that name "
-            f"is not read (give ./{args.case} to run it)\n"
-        )
+    shadowed = config.shipped_name(args.case) and os.path.lexists(args.case)
+    if comm.rank == 0 and shadowed and not os.environ.get(results.MOUNTS_ENV):
+        kind = "folder" if os.path.isdir(args.case) else "file"  # (the launcher said it)
+        sys.stderr.write(plan.shadow_note(args.case, kind))
     series = out.series() if args.series or cfg["output"]["series"] else None
     try:
         try:
@@ -713,6 +711,20 @@ def cmd_run(args: argparse.Namespace, extra: list[str]) -> int:
         sim.summary["output_s"] = time.perf_counter() - t_output  # the fields; summary.json aside
         out.write_json(results.SUMMARY_FILE, sim.summary)
         out.commit()
+    except config.InputError as err:  # the folder changed under the run (see OutputDir)
+        return _fail(str(err), EXIT_INPUT) if comm.rank == 0 else EXIT_INPUT
+    except Exception as err:
+        out.abandon()
+        if results.no_space(err, out_dir):
+            if comm.rank == 0:
+                _fail(
+                    f"no space left on device in {out_dir}: nothing written, earlier results kept",
+                    1,
+                )
+            # the writer that failed (ADIOS2's) aborts the process when it is destroyed later
+            sys.stdout.flush()
+            os._exit(1)
+        raise
     except BaseException:
         out.abandon()
         raise
@@ -834,14 +846,14 @@ def cmd_test(args: argparse.Namespace) -> int:
     base = [sys.executable, "-m", "pytest", "-p", "no:cacheprovider", "--color=no", str(tests)]
     print("warpweft test: serial run", flush=True)
     serial, serial_counts = _pytest([*base, *args.pytest_args], env)
-    print("warpweft test: 2-rank run (mpirun -n 2)", flush=True)
-    cmd = ["timeout", "3600", mpirun, "-n", "2", *base, "-m", "not serial_only", "-x"]
-    parallel, parallel_counts = _pytest([*cmd, *args.pytest_args], env)
     if serial == NO_TESTS and not launcher_selected():
         return _fail(
             f"no test matches the selection ({' '.join(args.pytest_args)}); nothing was run",
             1,
         )
+    print("warpweft test: 2-rank run (mpirun -n 2)", flush=True)
+    cmd = ["timeout", "3600", mpirun, "-n", "2", *base, "-m", "not serial_only", "-x"]
+    parallel, parallel_counts = _pytest([*cmd, *args.pytest_args], env)
     serial, parallel = (0 if c == NO_TESTS else c for c in (serial, parallel))  # -k selections
     launcher = os.environ.get("WARPWEFT_LAUNCHER_COUNTS", "").split()
     launcher_counts = dict(zip(("passed", "failed", "skipped"), map(int, launcher), strict=False))
@@ -998,6 +1010,20 @@ def cmd_docs(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+READY_ENV = "WARPWEFT_READY"  # set by the launcher: the file that says the handlers are in place
+
+
+def _ready() -> None:
+    """Tell the launcher that a signal now ends the run in one line (it holds signals back
+    until then: one during Python's start-up is a fatal error)."""
+    path = os.environ.get(READY_ENV)
+    if path and _rank() == 0:
+        try:
+            Path(path).touch()
+        except OSError:
+            pass
+
+
 def _rank() -> int:
     """This process's MPI rank, read before MPI starts (Open MPI's environment)."""
     return int(os.environ.get("OMPI_COMM_WORLD_RANK", os.environ.get("PMI_RANK", "0")) or 0)
@@ -1036,6 +1062,13 @@ def _main(argv: list[str], args: argparse.Namespace, extra: list[str]) -> int:
         refused = confine(argv)
         if refused:
             return _fail(refused, EXIT_INPUT) if _rank() == 0 else EXIT_INPUT
+    if args.command in ("run", "converge", "figures") and not args.version:
+        # PETSc's initialisation installs its own handlers (SIGHUP among them: its banner and
+        # an MPI abort); ours go back on top, so that every signal ends the run in one line
+        from petsc4py import PETSc  # noqa: F401
+
+        _handle_signals(_on_signal)
+    _ready()
     try:
         if args.version:
             for name, version in versions().items():

@@ -354,12 +354,24 @@ def confine_petsc(tokens: list[str], out: Path | None) -> list[Path]:
     return [check_path(name, "PETSc options file") for _, name in files.reads]
 
 
-def _resolved(text: str, what: str) -> tuple[Path, bool]:
+def _resolved(text: str, what: str, *, raw: str | None = None) -> tuple[Path, bool]:
     """``text`` checked and resolved, and whether the program must be given the resolved
-    path instead (a symlink or ``..`` on the way, which the container would not see)."""
+    path instead: a symlink or ``..`` on the way, which the container would not see, or a
+    ``~`` in ``raw`` (the value as typed; the container's home is not the caller's)."""
     path = check_path(text, what)
     literal = Path(os.path.abspath(os.path.expanduser(text)))
-    return path, literal != path
+    return path, literal != path or "~" in (raw or text)
+
+
+def _typed(argv: list[str], flag: str) -> str | None:
+    """The value of ``flag`` as typed in ``argv`` (before the parser expands ``~``)."""
+    value = None
+    for i, token in enumerate(argv):
+        if token == flag and i + 1 < len(argv):
+            value = argv[i + 1]
+        elif token.startswith(flag + "="):
+            value = token[len(flag) + 1 :]
+    return value
 
 
 def _petsc_env(environ: dict[str, str]) -> list[str]:
@@ -385,11 +397,14 @@ def plan(argv: list[str], *, environ: dict[str, str] | None = None) -> Plan:
     rewrite: dict[str, str] = {}  # flag -> the resolved path the program must be given
     if command in ("run", "converge"):
         raw, toml_path = _case_toml(args.case)
+        if toml_path is None and os.path.lexists(args.case) and environ.get(NOTE_ENV):
+            kind = "folder" if os.path.isdir(args.case) else "file"
+            sys.stderr.write(shadow_note(args.case, kind))
         if toml_path is not None:
             p.ro.append(toml_path)
         mesh = args.mesh if args.mesh is not None else _str(raw, "plate", "mesh_file")
         if mesh and (Path(os.path.expanduser(mesh)).exists() or os.path.islink(mesh)):
-            path, moved = _resolved(mesh, "mesh file")
+            path, moved = _resolved(mesh, "mesh file", raw=_typed(argv, "--mesh"))
             if path.is_dir():
                 raise PlanError(f"mesh file {mesh!r} is a folder, not a .msh file")
             p.ro.append(path)
@@ -397,7 +412,7 @@ def plan(argv: list[str], *, environ: dict[str, str] | None = None) -> Plan:
                 rewrite["--mesh"] = str(path)
         restart = getattr(args, "restart", None)
         if restart:
-            path, moved = _resolved(restart, "restart folder")
+            path, moved = _resolved(restart, "restart folder", raw=_typed(argv, "--restart"))
             if path == CONTAINER_TMP:
                 raise PlanError(
                     f"restart folder {restart!r} is {CONTAINER_TMP} itself, which the container "
@@ -411,11 +426,12 @@ def plan(argv: list[str], *, environ: dict[str, str] | None = None) -> Plan:
         out_text = args.out
         if out_text is None:
             out_text = default_out(command, name, _str(raw, "output", "dir"))
-        out, moved = _resolved(out_text, "output folder")
+        out, moved = _resolved(out_text, "output folder", raw=_typed(argv, "--out"))
         if out.exists() and not out.is_dir():
             raise PlanError(f"output folder {out_text!r} is a file, not a folder")
         if moved:
             rewrite["--out"] = str(out)
+        _ours_or_empty(out)
         p.rw.append(out)
         tokens = [*extra, *_petsc_env(environ), *petsc_tokens(_table(raw, "solver", "petsc"))]
         p.ro += confine_petsc(tokens, out)
@@ -429,11 +445,13 @@ def plan(argv: list[str], *, environ: dict[str, str] | None = None) -> Plan:
         if out_arg is None and command == "demo":
             out_arg = f"results/demos/{args.name}"  # the demos' own default, in the cwd
         if out_arg is not None:
-            out, moved = _resolved(out_arg, "output folder")
+            out, moved = _resolved(out_arg, "output folder", raw=_typed(argv, "--out"))
             if out.exists() and not out.is_dir():
                 raise PlanError(f"output folder {out_arg!r} is a file, not a folder")
             if moved:
                 rewrite["--out"] = str(out)
+            if command != "demo":  # a demo writes result folders of its own below it
+                _ours_or_empty(out)
             p.rw.append(out)
             if command == "figures":
                 p.expect.append(out / FIGURES_FILE)
@@ -452,6 +470,28 @@ CHECKOUT_OUTPUTS = {
     "bench": ["benchmarks"],
     "docs": ["docs/_build/html", "docs/_generated", "docs/demos", "docs/jupyter_execute"],
 }
+
+
+def _ours_or_empty(out: Path) -> None:
+    """A folder that is not empty and holds no warpweft result is refused here already, on the
+    host, before any container starts (the program checks the names it writes)."""
+    from . import ownership
+
+    try:
+        ownership.check_folder(out)
+    except ownership.OwnershipError as err:
+        raise PlanError(str(err)) from None
+
+
+NOTE_ENV = "WARPWEFT_PLAN_NOTES"  # set by the launcher: the plan says the notes on the host
+
+
+def shadow_note(case: str, kind: str) -> str:
+    """The note for a local file or folder named like a shipped case (which runs)."""
+    return (
+        f"warpweft: note: {case!r} is the shipped case; the local {kind} of that name is not "
+        f"read (give ./{case} to run it)\n"
+    )
 
 
 def _table(raw: object, *keys: str) -> dict:

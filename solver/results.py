@@ -276,6 +276,26 @@ def _check_mounted(path: Path) -> None:
         )
 
 
+def no_space(err: BaseException, folder: str | Path) -> bool:
+    """Whether writing into ``folder`` failed for want of space: an ENOSPC anywhere in the
+    chain of ``err`` (HDF5 and ADIOS2 say it in their own words), or a full file system."""
+    import errno
+
+    seen = set()
+    e: BaseException | None = err
+    while e is not None and id(e) not in seen:
+        seen.add(id(e))
+        if isinstance(e, OSError) and e.errno in (errno.ENOSPC, errno.EDQUOT):
+            return True
+        if "No space left on device" in str(e):
+            return True
+        e = e.__cause__ or e.__context__
+    try:
+        return shutil.disk_usage(folder).free < 1 << 20
+    except OSError:
+        return False
+
+
 def _os_message(err: OSError, path: str | Path) -> str:
     """One line for an OSError while writing into the output folder."""
     import errno

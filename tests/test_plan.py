@@ -137,7 +137,8 @@ def test_a_symlinked_output_folder_is_resolved_once(here: Path) -> None:
 def test_tilde_after_equals_is_expanded(here: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setenv("HOME", str(here))
     p = _plan("run", "paper", "--out=~/res")
-    assert p.rw == [here / "res"] and p.argv is None  # the program expands ~ the same way
+    # resolved here: the container's home is not the caller's
+    assert p.rw == [here / "res"] and p.argv == ["run", "paper", f"--out={here}/res"]
 
 
 def test_a_bare_shipped_name_is_the_shipped_case(here: Path) -> None:

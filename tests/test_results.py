@@ -219,3 +219,40 @@ def test_series_writer_writes_one_time_per_call(shared: Path, comm: MPI.Comm) ->
     text = comm.bcast(text, root=0)
     assert [float(t) for t in re.findall(r'<Time Value="([^"]+)"', text)] == [0.25, 0.5, 1.0]
     assert text.count('Attribute Name="x0"') == 3 and text.count("<Topology") == 1
+
+
+@pytest.mark.serial_only
+def test_no_commit_after_the_launcher_died(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """The launcher holds its lease locked while it lives: with the lease free (kill -9 of
+    the launcher), nothing is committed and the earlier result stays; with it held, the
+    commit goes through."""
+    import fcntl
+
+    out = tmp_path / "out"
+    _earlier(out, MPI.COMM_SELF, ["summary.json"])
+    lease = tmp_path / "lease"
+    lease.write_text("")
+    monkeypatch.setenv(results.LEASE_ENV, str(lease))
+    od = results.OutputDir(out, MPI.COMM_SELF)
+    od.write_json(results.SUMMARY_FILE, {"converged": True, "new": 1})
+    with pytest.raises(results.LauncherGone):
+        od.commit()
+    assert (out / "summary.json").read_text() == "earlier summary.json\n"
+    assert not [p for p in out.iterdir() if p.name.startswith(".partial-")]
+    with open(lease) as held:
+        fcntl.flock(held, fcntl.LOCK_SH)  # as the living launcher holds it
+        od = results.OutputDir(out, MPI.COMM_SELF)
+        od.write_json(results.SUMMARY_FILE, {"converged": True, "new": 2})
+        od.commit()
+    assert '"new": 2' in (out / "summary.json").read_text()
+
+
+def test_outside_the_host_mounts_is_refused(shared: Path, comm: MPI.Comm, monkeypatch) -> None:
+    """In ./warpweft shell, a folder that is not on a host mount would vanish with the
+    container: refused in one line (with the mounts named), nothing written."""
+    monkeypatch.setenv(results.MOUNTS_ENV, f"{shared / 'mounted'}\n")
+    with pytest.raises(InputError, match="not in a host folder mounted into this container"):
+        results.OutputDir(shared / "elsewhere", comm)
+    assert not (shared / "elsewhere").exists()
+    od = results.OutputDir(shared / "mounted" / "res", comm)
+    od.discard()

@@ -125,7 +125,9 @@ esac
 case "$1" in
   info) exit 0 ;;
   image)
-    case "$2:$3" in *:*warpweft-env*) [ "$2" = exists ] && exit 0; exit "${FAKE_IMAGE:-0}" ;; esac
+    case "$2:$3" in *:*warpweft-env*) [ "$2" = exists ] && exit "${FAKE_EXISTS:-0}"
+      [ "${FAKE_IMAGE:-0}" = 1 ] && echo "Error: No such image: $3" >&2
+      exit "${FAKE_IMAGE:-0}" ;; esac
     exit 0 ;;
   build) exit 0 ;;
   run) exit "${FAKE_RUN:-0}" ;;
@@ -179,30 +181,32 @@ class FakeEngine(Folder):
     def test_mounts_only_what_the_run_needs(self) -> None:
         """From /, with a TOML and a mesh elsewhere: the checkout, the output folder, the
         inputs read-only; never / or the working folder; no capabilities, read-only root."""
-        env = self.fake("podman", PETSC_OPTIONS=f"-log_view :{self.tmp}/logs/log.txt")
-        (self.tmp / "logs").mkdir()
+        out = self.tmp / "out:with-colon"  # (PETSC_OPTIONS splits at spaces, as PETSc does)
+        env = self.fake("podman", PETSC_OPTIONS=f"-log_view :{out}/log.txt")
         case = self.tmp / "in" / "my case.toml"
         case.parent.mkdir()
         case.write_text((ROOT / "solver" / "cases" / "paper.toml").read_text())
         mesh = self.tmp / "in" / "plate.msh"
         mesh.write_text("not read by the fake\n")
-        out = self.tmp / "out:with colon"
         proc = launch("run", str(case), "--mesh", str(mesh), "--out", str(out), cwd="/", env=env)
         self.assertEqual(proc.returncode, 1, proc.stderr)  # the fake writes no summary
         (call,) = self.run_calls()
         mounts = [call[i + 1] for i, a in enumerate(call) if a == "--mount"]
-        self.assertIn(f"type=bind,src={ROOT},dst={ROOT}", mounts)
+        # the checkout read-only, its JIT cache writable, the launcher's own state (its lease)
+        self.assertIn(f"type=bind,src={ROOT},dst={ROOT},ro", mounts)
+        self.assertIn(f"type=bind,src={ROOT}/.cache,dst={ROOT}/.cache", mounts)
         self.assertIn(f"type=bind,src={out},dst={out}", mounts)
         self.assertIn(f"type=bind,src={case},dst={case},ro", mounts)
         self.assertIn(f"type=bind,src={mesh},dst={mesh},ro", mounts)
-        self.assertIn(f"type=bind,src={self.tmp}/logs,dst={self.tmp}/logs", mounts)
-        self.assertEqual(len(mounts), 5, mounts)
+        (state,) = [m for m in mounts if "/launch." in m]
+        self.assertTrue(state.startswith(f"type=bind,src={CACHE}/launch."), state)
+        self.assertEqual(len(mounts), 6, mounts)
         self.assertNotIn("-v", call)
         self.assertIn("--read-only", call)
         self.assertEqual(call[call.index("--network") + 1], "none")
         self.assertEqual(call[call.index("--cap-drop") + 1], "all")
         self.assertEqual(call[call.index("-w") + 1], "/")  # the container's own /, not the host's
-        self.assertIn(f"PETSC_OPTIONS=-log_view :{self.tmp}/logs/log.txt", call)
+        self.assertIn(f"PETSC_OPTIONS=-log_view :{out}/log.txt", call)
         script = call[call.index("-c") + 1]  # sh -c SCRIPT: seeds the JIT cache, then the solver
         self.assertIn('exec python3 -P -m solver "$@"', script)
         self.assertEqual(call[call.index("-c") + 2 :][1:3], ["run", str(case)])
@@ -210,12 +214,32 @@ class FakeEngine(Folder):
     def test_docker_builds_on_the_host_network(self) -> None:
         """docker's default bridge is often missing in sandboxes and CI: build with --network
         host, as podman does."""
-        env = self.fake("docker", FAKE_IMAGE="1")
+        env = self.fake("docker", FAKE_IMAGE="1", WARPWEFT_ENGINE="docker")
         env["CONTAINERS_CONF"] = ""
         launch("run", "paper", *SMALL, "--out", str(self.tmp / "res"), env=env)
         builds = [line for line in self.log.read_text().splitlines() if line.startswith("build")]
         self.assertEqual(len(builds), 1, self.log.read_text())
         self.assertIn("--network host", builds[0])
+
+    def test_the_engine_is_chosen_explicitly(self) -> None:
+        """WARPWEFT_ENGINE picks the engine; a bad value, or an engine that is not there, is
+        one line; a docker daemon that answers does not take over from the recorded podman."""
+        env = self.fake("docker", WARPWEFT_ENGINE="lxc")
+        line = one_error_line(self, launch("run", "paper", *SMALL, env=env, cwd=self.tmp), 2)
+        self.assertIn("WARPWEFT_ENGINE must be podman or docker", line)
+        if shutil.which("podman") and (CACHE / "engine").read_text().strip() == "podman":
+            env = self.fake("docker")  # answers `docker info`, and would hold no image
+            launch("run", "paper", *SMALL, "--out", str(self.tmp / "r"), env=env)
+            self.assertFalse(self.log.exists(), "the recorded podman is kept; docker untouched")
+
+    def test_an_engine_error_is_not_a_missing_image(self) -> None:
+        """`podman image exists` failing (125) is reported, never taken as 'build it'."""
+        env = self.fake("podman", FAKE_EXISTS="125", WARPWEFT_ENGINE="podman")
+        proc = launch("run", "paper", *SMALL, "--out", str(self.tmp / "r"), env=env)
+        line = one_error_line(self, proc, 1)
+        self.assertIn("the container engine podman failed", line)
+        calls = self.log.read_text().splitlines()
+        self.assertFalse([c for c in calls if c.startswith(("build", "pull", "import"))], calls)
 
 
 # --- bad paths: one line, exit 2, nothing written, before any container ----------------------
@@ -365,8 +389,7 @@ class Runs(Folder):
         self.assertFalse((out / "summary.json").exists())
 
     def test_petsc_options_reach_the_run(self) -> None:
-        log = self.tmp / "logs" / "log.txt"
-        log.parent.mkdir()
+        log = self.tmp / "r" / "log.txt"  # a viewer writes into the output folder only
         proc = launch("run", "paper", *SMALL, "--out", str(self.tmp / "r"),
                       env={"PETSC_OPTIONS": f"-log_view :{log}"})  # fmt: skip
         self.assertEqual(proc.returncode, 0, proc.stderr)
@@ -399,3 +422,111 @@ class Runs(Folder):
 
 if __name__ == "__main__":
     unittest.main()
+
+
+# --- trust: the user's files, the checkout, the edges ----------------------------------------
+
+
+class Trust(Folder):
+    def test_a_folder_of_the_users_is_refused_and_kept(self) -> None:
+        """A non-empty folder that holds no warpweft result: one line naming what is in it,
+        before any container; restart/notes.txt, adapted_mesh.png and mydata.csv all stay."""
+        out = self.tmp / "userproj"
+        (out / "restart").mkdir(parents=True)
+        for name in ("restart/notes.txt", "adapted_mesh.png", "mydata.csv"):
+            (out / name).write_text("the user's\n")
+        line = one_error_line(self, launch("run", "paper", *SMALL, "--out", str(out)), 2)
+        self.assertIn("holds no warpweft result (adapted_mesh.png, mydata.csv, restart)", line)
+        for name in ("restart/notes.txt", "adapted_mesh.png", "mydata.csv"):
+            self.assertEqual((out / name).read_text(), "the user's\n")
+
+    def test_a_case_file_cannot_rewrite_the_checkout(self) -> None:
+        """[solver.petsc] ksp_view = "ascii:<checkout>/README.md" is refused in one line."""
+        readme = (ROOT / "README.md").read_bytes()
+        for target in ("README.md", "solver/__init__.py"):
+            case = self.tmp / "hostile.toml"
+            text = (ROOT / "solver" / "cases" / "paper.toml").read_text()
+            case.write_text(f'{text}\n[solver.petsc]\nksp_view = "ascii:{ROOT / target}"\n')
+            proc = launch("run", str(case), *SMALL, "--out", str(self.tmp / "r"))
+            self.assertIn("outside the output folder", one_error_line(self, proc, 2))
+            proc = launch("run", "paper", *SMALL, "--out", str(self.tmp / "r"),
+                          env={"PETSC_OPTIONS": f"-log_view :{ROOT / target}"})  # fmt: skip
+            self.assertIn("outside the output folder", one_error_line(self, proc, 2))
+        self.assertEqual((ROOT / "README.md").read_bytes(), readme)
+        self.assertFalse((self.tmp / "r").exists())
+
+    def test_shell_and_help_run_nothing_they_should_not(self) -> None:
+        proc = launch("shell", "--help")
+        self.assertEqual(proc.returncode, 0, proc.stderr)
+        self.assertIn("usage: warpweft shell", proc.stdout)
+        proc = launch("test", "--help")
+        self.assertNotIn("launcher tests", proc.stderr)
+
+    def test_stale_launcher_files_are_cleaned(self) -> None:
+        """A launcher killed with -9 leaves its folder in the cache; the next start removes
+        it (its lease is free), and never a live launcher's."""
+        stale = CACHE / "launch.deadbeef"
+        stale.mkdir(parents=True, exist_ok=True)
+        (stale / "lease").write_text("")
+        (stale / "plan").write_text("rw\t/x\n")
+        launch("run", "paper", "--out", "", cwd=self.tmp)  # any start; refused at once
+        self.assertFalse(stale.exists())
+
+    def test_the_launcher_through_a_symlink(self) -> None:
+        link = self.tmp / "bin" / "ww"
+        link.parent.mkdir()
+        link.symlink_to(LAUNCHER)
+        proc = subprocess.run([str(link), "run", "paper", "--out", ""], cwd=self.tmp,
+                              capture_output=True, text=True, stdin=subprocess.DEVNULL)  # fmt: skip
+        self.assertIn("empty", one_error_line(self, proc, 2))
+        self.assertNotIn("ModuleNotFoundError", proc.stderr)
+
+    @needs_container
+    def test_results_through_symlinks_tilde_and_dotdot(self) -> None:
+        """--out through a symlink, --out=~/res (no shell expansion after =), and a path with
+        .. in it: the results reach the host, at the path resolved once there."""
+        real = self.tmp / "real"
+        real.mkdir()
+        (self.tmp / "link").symlink_to(real)
+        home = self.tmp / "home"
+        home.mkdir()
+        for out, where in (("link", real), ("--out=~/res", home / "res"),
+                           ("nonexist/../dd", self.tmp / "dd")):  # fmt: skip
+            args = [out] if out.startswith("--") else ["--out", out]
+            proc = launch("run", "paper", *SMALL, *args, cwd=self.tmp, env={"HOME": str(home)})
+            self.assertEqual(proc.returncode, 0, proc.stderr)
+            self.assertTrue((where / "summary.json").is_file(), where)
+        self.assertEqual(list(home.glob(".partial-*")), [])
+
+    @needs_container
+    def test_a_local_file_named_like_a_case(self) -> None:
+        (self.tmp / "paper").write_text("not a case\n")
+        proc = launch("run", "paper", *SMALL, "--out", str(self.tmp / "r"), cwd=self.tmp)
+        self.assertEqual(proc.returncode, 0, proc.stderr)
+        self.assertIn("is the shipped case; the local file of that name is not read", proc.stderr)
+
+    @needs_container
+    def test_shell_command_not_found(self) -> None:
+        for name in ("no-such-command", ""):
+            proc = launch("shell", name)
+            self.assertEqual(proc.returncode, 127, proc.stderr)
+            self.assertEqual(proc.stderr.strip(), f"warpweft: command not found: {name}".strip())
+
+    @needs_container
+    def test_sighup_ends_the_run_in_one_line(self) -> None:
+        out = self.tmp / "hup"
+        proc = start("run", "paper-slip", *SLOW, "--out", str(out))
+        self.addCleanup(proc.kill)
+        wait_for(lambda: bool(containers_of(proc.pid)), 120, "the container")
+        time.sleep(3)
+        t0 = time.monotonic()
+        proc.send_signal(signal.SIGHUP)
+        code = proc.wait(60)
+        elapsed = time.monotonic() - t0
+        err = proc.stderr.read()
+        self.assertEqual(code, 129, err)
+        self.assertLess(elapsed, 5.0)
+        self.assertEqual(
+            err.strip(), "warpweft: error: interrupted by SIGHUP; no partial results written"
+        )
+        self.assertFalse(out.exists(), "no .partial-*, no .lock: the folder it made is gone")
