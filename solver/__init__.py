@@ -51,8 +51,9 @@ def missing_stack(name: str) -> str:
     """The one line that says where DOLFINx comes from, when ``name`` does not import."""
     return (
         f"warpweft: error: {name} does not import here; warpweft needs DOLFINx >= 0.9: run it in "
-        "the container (./warpweft from a checkout), or install Debian's python3-dolfinx "
-        "(Debian 13, Ubuntu 24.04) or conda-forge's fenics-dolfinx, then `pip install --no-deps .`"
+        "the container (./warpweft from a checkout), or install python3-dolfinx (Debian 13; "
+        "Ubuntu 24.04 from the FEniCS PPA) or conda-forge's fenics-dolfinx, then "
+        "`pip install --no-deps .`"
     )
 
 

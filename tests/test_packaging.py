@@ -219,3 +219,8 @@ def test_a_run_needs_no_pyvista(installed, tmp_path):
     )
     assert done.returncode == 0, done.stderr[-3000:]
     provenance.check(json.loads((tmp_path / "results" / "paper" / "summary.json").read_text()))
+
+
+def test_the_missing_dolfinx_line_is_the_documented_one():
+    page = (ROOT / "docs" / "troubleshooting.md").read_text()
+    assert solver.missing_stack("dolfinx") in page.splitlines()
