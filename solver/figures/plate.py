@@ -351,7 +351,7 @@ def slip_picture(data: Gathered, path: Path, *, case: str) -> tuple[float, float
     fig, ax = plt.subplots(figsize=(12, 7.5), dpi=130)
     _slip_panel(fig, ax, data)
     ax.set_title(
-        f"Slip |u¹ − u²| between the layers: max {hi:.4g} mm, slip area "
+        f"Slip |u¹ − u²| between the layers: max {style.sci(hi, 4)} mm, slip area "
         f"{100 * data.slip_area:.2f} % of the plate\n" + scene.case_title(data, case),
         fontsize=11,
     )
@@ -524,7 +524,8 @@ def run_summary(data: Gathered, path: Path, *, case: str) -> None:
     _slip_panel(fig, a, data)
     hi = float(data.slip.max())
     a.set_title(
-        f"Slip |u¹ − u²|: max {hi:.4g} mm, slip area {100 * data.slip_area:.2f} % of the plate",
+        f"Slip |u¹ − u²|: max {style.sci(hi, 4)} mm, "
+        f"slip area {100 * data.slip_area:.2f} % of the plate",
         fontsize=11,
     )
     _pressure_panel(fig, b, data)

@@ -96,16 +96,16 @@ _SUPERSCRIPT = str.maketrans("-0123456789", "⁻⁰¹²³⁴⁵⁶⁷⁸⁹")
 
 
 def sci(x: float, digits: int = 3, *, always: bool = False) -> str:
-    """``x`` for a text: as ``%g`` between 10⁻³ and 10⁵, else ``1.5×10⁻⁵`` (``10⁻⁵`` for a
-    power of ten), with Unicode superscripts.
+    """``x`` for a text, to ``digits`` significant digits: as a plain number between 10⁻³ and
+    10⁵, else ``1.5×10⁻⁵`` (``10⁻⁵`` for a power of ten), with Unicode superscripts.
 
     Args:
         x: the number.
-        digits: significant digits of the mantissa in scientific notation.
+        digits: significant digits.
         always: scientific notation whatever the size (not 0).
     """
     if x == 0 or (1e-3 <= abs(x) < 1e5 and not always):
-        return f"{x:g}"
+        return f"{float(f'{x:.{digits}g}'):g}"  # 1870, 0.07985: rounded, no exponent
     mantissa, exponent = f"{x:.{digits - 1}e}".split("e")
     mantissa = mantissa.rstrip("0").rstrip(".")
     power = "10" + str(int(exponent)).translate(_SUPERSCRIPT)
