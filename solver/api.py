@@ -19,6 +19,7 @@ or as dotted keys of the TOML case (``**{"contact.mu": 0.5}``).  Bad input raise
 from __future__ import annotations
 
 import json
+import os
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -105,6 +106,18 @@ class Result:
         return image
 
 
+def _interrupted(err: BaseException) -> bool:
+    from .cli import _interrupt_cause
+
+    return _interrupt_cause(err) is not None
+
+
+def _petsc_reason(err: BaseException) -> str:
+    from .cli import _petsc_reason as reason
+
+    return reason(err)
+
+
 def _overrides(overrides: dict[str, Any]) -> dict[str, Any]:
     """CLI-style names (theta=30, nx=68) and dotted keys ("contact.mu") -> dotted keys."""
     import difflib
@@ -139,14 +152,27 @@ def run(
 
     from . import simulation
 
+    from . import plan
+
     cfg = case if isinstance(case, config.Config) else config.load(str(case))
     cfg = cfg.with_overrides(_overrides(overrides))
+    given = {**cfg["solver"]["petsc"], **(petsc_options or {})}
+    try:  # no output folder here: PETSc's viewers may write to the screen only
+        tokens = plan.petsc_tokens(given) + os.environ.get("PETSC_OPTIONS", "").split()
+        plan.confine_petsc(tokens, None)
+    except plan.PlanError as err:
+        raise InputError(str(err)) from None
     db = PETSc.Options()
     before = db.getAll()
     try:
         sim = simulation.run(
             cfg, comm=comm, petsc_options=petsc_options, quiet=quiet, restart=restart
         )
+    except PETSc.Error as err:
+        if not given or _interrupted(err):
+            raise
+        names = " ".join(f"-{k} {v}".strip() for k, v in given.items())
+        raise InputError(f"PETSc rejected the options ({names}): {_petsc_reason(err)}") from None
     finally:  # leave PETSc's options database as the caller had it
         for key in set(db.getAll()) - set(before):
             db.delValue(key)

@@ -834,6 +834,14 @@ def cmd_test(args: argparse.Namespace) -> int:
     """pytest serially, then the MPI-aware tests under ``mpirun -n 2``; the last line is the
     total of both and of the launcher's own tests (run on the host by ./warpweft first, their
     counts in $WARPWEFT_LAUNCHER_COUNTS): ``warpweft: N passed, N failed, N skipped``."""
+    if {"-h", "--help"} & set(args.pytest_args):  # --help runs nothing
+        print(
+            "usage: warpweft test [PYTEST ARGS ...]\n\n"
+            "The test suite: the launcher's own tests on the host, then pytest serially and\n"
+            "under mpirun -n 2 (tests marked serial_only once). Arguments go to pytest (-k,\n"
+            "-x, a test file); a selection that matches no test is an error."
+        )
+        return EXIT_OK
     tests = ROOT / "tests"
     if checkout() is None or not tests.is_dir():
         return _fail(

@@ -158,6 +158,48 @@ def test_load_refuses_a_folder_that_is_not_a_run(tmp_path, comm):
         solver.load(folder)
 
 
+def test_load_checks_before_it_reads(result, tmp_path, comm):
+    """A truncated checkpoint.bp (ADIOS2 blocks on one) and a summary that is not an object
+    are one line each, on every rank, before anything is read."""
+    folder = shared_tmp(tmp_path, comm) / "saved"
+    result.save(folder)
+    data = sorted((folder / results.CHECKPOINT_FILE).glob("data.*"))[0]
+    if comm.rank == 0:
+        with open(data, "r+b") as f:
+            f.truncate(data.stat().st_size // 2)
+    comm.barrier()
+    with pytest.raises(solver.InputError, match="checkpoint .* is damaged"):
+        solver.load(folder)
+    if comm.rank == 0:
+        (folder / results.SUMMARY_FILE).write_text("[1, 2]\n")
+    comm.barrier()
+    with pytest.raises(solver.InputError, match="the summary .* is damaged"):
+        solver.load(folder)
+
+
+def test_save_refuses_a_folder_of_the_users(result, tmp_path, comm):
+    folder = shared_tmp(tmp_path, comm) / "mine"
+    if comm.rank == 0:
+        folder.mkdir()
+        (folder / "notes.txt").write_text("the user's\n")
+    comm.barrier()
+    with pytest.raises(solver.InputError, match="holds no warpweft result"):
+        result.save(folder)
+    assert sorted(os.listdir(folder)) == ["notes.txt"]
+
+
+@pytest.mark.parametrize(
+    "options, message",
+    [
+        ({"ksp_type": "nonexistent"}, "PETSc rejected the options"),
+        ({"ksp_view": "ascii:/tmp/elsewhere.txt"}, "has no output folder"),
+    ],
+)
+def test_petsc_options_are_input(options, message, comm):
+    with pytest.raises(solver.InputError, match=message):
+        solver.run("paper", nx=4, ny=2, comm=comm, petsc_options=options)
+
+
 def test_plot_leaves_the_caller_s_display_alone(result, tmp_path, comm):
     import pyvista
 
