@@ -150,9 +150,7 @@ def run(
     ``quiet=False``.  ``restart``: a folder whose forming checkpoint to continue from."""
     from petsc4py import PETSc
 
-    from . import simulation
-
-    from . import plan
+    from . import plan, simulation
 
     cfg = case if isinstance(case, config.Config) else config.load(str(case))
     cfg = cfg.with_overrides(_overrides(overrides))
