@@ -202,6 +202,14 @@ class RegularisedFriction:
         return []
 
 
+def has_dual_tangent(law: RegularisedFriction) -> bool:
+    """Whether primal–dual Newton's Jacobian (:func:`dual_friction_tangent`, eq. 21's) is the
+    tangent of ``law``: true for the shipped laws only.  A law a user writes (a subclass that
+    changes its energy, its slip or its bound) brings its own derivative, which plain Newton
+    uses (solver/simulation.py: ``inner_solver``)."""
+    return type(law) in (RegularisedFriction, IncrementalFriction, ExactFriction)
+
+
 class IncrementalFriction(RegularisedFriction):
     """ρ_ε on the trial slip ū − ū_p: a spring μp/ε in series with a Coulomb slider whose slip
     ū_p is irreversible (forming's loading path; see :mod:`solver.forming`)."""

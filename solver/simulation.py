@@ -33,7 +33,17 @@ from typing import Any, Protocol
 
 from mpi4py import MPI
 
-from . import draping, forming, linear, meshing, postprocess, provenance, results, sequencing
+from . import (
+    draping,
+    forming,
+    friction,
+    linear,
+    meshing,
+    postprocess,
+    provenance,
+    results,
+    sequencing,
+)
 from .config import Config, InputError
 from .model import TwoLayerModel, refuse_rigid_motions
 from .nonlinear import (
@@ -651,6 +661,14 @@ def inner_solver(model: TwoLayerModel, cfg: Config, *, options: dict[str, Any]) 
     """The solver of the reduced problem that ``solver.inner`` names (see config.py)."""
     inner = cfg["solver"]["inner"]
     smooth = not (model.exact or model.coupled or model.nodal)  # regularised, Gauss points
+    if not friction.has_dual_tangent(model.friction_law):
+        if inner == "primal-dual":
+            raise InputError(
+                f"solver.inner = 'primal-dual' uses eq. 21's tangent, which is not that of the "
+                f"friction law {type(model.friction_law).__name__}: use solver.inner = 'newton' "
+                "(or 'auto'), whose Jacobian is the law's own derivative"
+            )
+        smooth = False  # auto: Newton on the law's own derivative, never a silent mismatch
     if inner in ("primal-dual", "substitution") and not smooth:
         raise InputError(
             f"solver.inner = {inner!r} needs contact.friction = 'regularised', "

@@ -18,7 +18,7 @@ from conftest import cli, mpirun
 from dolfinx import fem
 from mpi4py import MPI
 
-from solver import config, nonlinear, postprocess, simulation
+from solver import config, friction, nonlinear, postprocess, simulation
 from solver.model import TwoLayerModel
 
 TIGHT = {"solver.outer_tol": 1e-12, "solver.atol_factor": 1e-12}
@@ -181,3 +181,37 @@ def test_exact_with_coupled_pressure_is_refused() -> None:
     )
     with pytest.raises(config.InputError, match="contact.pressure"):
         simulation.run(cfg, quiet=True)
+
+
+class _HalvedFriction(friction.RegularisedFriction):
+    """A law a user writes: half the regularised friction (its energy, so its derivative)."""
+
+    name = "regularised"
+
+    def energy(self, model):
+        return 0.5 * super().energy(model)
+
+
+def test_a_users_law_gets_its_own_derivative_not_eq_21s() -> None:
+    """Primal–dual Newton's Jacobian is eq. 21's; with a law of the user's, the default
+    (auto) inner solver is Newton on the law's own derivative, and converges to the answer
+    of that law (here: half μ, which the shipped law gives with μ halved); asking for
+    primal–dual explicitly is one line."""
+    from solver.config import InputError
+
+    cfg = config.load("paper-slip").with_overrides(
+        {"plate.nx": 16, "plate.ny": 8, "material.theta": 30.0}
+    )
+    law = _HalvedFriction(friction.GaussQuadrature())
+    assert not friction.has_dual_tangent(law)
+    assert friction.has_dual_tangent(friction.RegularisedFriction(friction.GaussQuadrature()))
+    mine = simulation.run(cfg, model_options={"friction_law": law}, quiet=True)
+    halved = cfg.with_overrides({"contact.mu": 0.5 * cfg["contact"]["mu"]})
+    reference = simulation.run(halved, quiet=True)
+    assert mine.summary["converged"] and mine.summary["slip_area_fraction"] > 0
+    rx, ry = mine.summary["reaction_right"]["x"], reference.summary["reaction_right"]["x"]
+    assert abs(rx - ry) <= 1e-6 * abs(ry)
+    explicit = cfg.with_overrides({"solver.inner": "primal-dual"})
+    with pytest.raises(InputError, match="not that of the friction law _HalvedFriction"):
+        simulation.run(explicit, model_options={"friction_law": _HalvedFriction(
+            friction.GaussQuadrature())}, quiet=True)  # fmt: skip
