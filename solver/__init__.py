@@ -57,6 +57,17 @@ def missing_stack(name: str) -> str:
     )
 
 
+PLOT = ("pyvista", "vtk", "vtkmodules")  # the extra [plot]
+
+
+def missing_plot(name: str) -> str:
+    """The one line for a command that draws with pyvista where it does not import."""
+    return (
+        f"warpweft: error: {name} does not import here; this command draws with pyvista, the "
+        "extra [plot]: install python3-pyvista and xvfb (Debian, Ubuntu) or pyvista (conda-forge)"
+    )
+
+
 def _stack_module(err: ModuleNotFoundError) -> str | None:
     root = (err.name or "").split(".")[0]
     return root if root in STACK else None
@@ -78,12 +89,17 @@ def __getattr__(name: str):
 
 def main(argv: list[str] | None = None) -> int:
     """The ``warpweft`` console script: :func:`solver.cli.main`, and one line naming the install
-    routes when DOLFINx (or the rest of its stack) does not import."""
+    routes when DOLFINx (or the rest of its stack) does not import, or pyvista (the extra
+    [plot]) where a command needs it."""
     from .cli import main as cli_main
 
     try:
         return cli_main(argv)
     except ModuleNotFoundError as err:
+        root = (err.name or "").split(".")[0]
+        if root in PLOT:
+            sys.stderr.write(missing_plot(root) + "\n")
+            return 1
         if (missing := _stack_module(err)) is None:
             raise
         sys.stderr.write(missing_stack(missing) + "\n")

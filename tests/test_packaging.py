@@ -219,6 +219,10 @@ def test_a_run_needs_no_pyvista(installed, tmp_path):
     )
     assert done.returncode == 0, done.stderr[-3000:]
     provenance.check(json.loads((tmp_path / "results" / "paper" / "summary.json").read_text()))
+    # a command that does need it says so in one line (here --version, which reports pyvista's)
+    done = installed_warpweft(installed, "--version", cwd=tmp_path, env=env)
+    if done.returncode != 0:
+        assert done.stderr.strip().splitlines() == [solver.missing_plot("pyvista")]
 
 
 def test_the_missing_dolfinx_line_is_the_documented_one():
