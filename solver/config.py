@@ -222,6 +222,8 @@ def file_problem(path: str | Path) -> str | None:
     ...), or None.  Only stat is called: nothing is opened, so a named pipe cannot block."""
     try:
         mode = os.stat(path).st_mode
+    except ValueError:  # a NUL character (TOML's "\u0000", the API)
+        return "not a valid file name (it holds a NUL character)"
     except OSError as err:
         if err.errno == errno.ELOOP:
             return "a loop of symbolic links"

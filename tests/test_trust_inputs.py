@@ -287,6 +287,13 @@ def test_mesh_file_kinds(which, expected, tmp_path):
     assert str(box["error"]) == f"mesh file {str(path)!r} is {expected}"
 
 
+def test_file_names_with_a_nul_character():
+    with pytest.raises(InputError, match="holds a NUL character"):
+        config.load("paper").with_overrides({"plate.mesh_file": "plate\x00.msh"})
+    with pytest.raises(InputError, match="holds a NUL character"):
+        config.load("case\x00.toml")
+
+
 def test_read_text_never_blocks_on_a_pipe(tmp_path):
     """A pipe put in place of a checked file: read_text raises, it does not wait for a writer."""
     path = _special_files(shared_tmp(tmp_path))["fifo"]
