@@ -45,6 +45,7 @@ __all__ = [
     "is_lock",
     "mark",
     "record",
+    "claim_live",
 ]
 
 MANIFEST_FILE = ".warpweft-manifest.json"
@@ -233,6 +234,15 @@ def verify(folder: Path, name: str, *, what: str) -> None:
             f"{what} {str(folder / name)!r} is damaged: it differs from what warpweft wrote "
             "(truncated or changed since)"
         )
+
+
+def claim_live(folder: Path, name: str, patterns: tuple[str, ...]) -> None:
+    """Record ``folder/name`` as a folder warpweft is about to write in place (:func:`live`),
+    before it exists, so that a run killed while writing it leaves nothing unaccounted for."""
+    folder = Path(folder)
+    entries = read_manifest(folder) or {}
+    entries[name] = live(patterns)
+    write_manifest(folder, entries)
 
 
 def record(folder: Path, names: list[str]) -> None:

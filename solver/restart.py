@@ -41,7 +41,7 @@ from typing import Any
 import numpy as np
 from dolfinx import fem
 
-from . import checkpoint, results
+from . import checkpoint, ownership, results
 from .config import Config, InputError
 
 STOP_ENV = "WARPWEFT_STOP_AFTER_STEP"  # test hook: SIGTERM to itself after that step's state
@@ -147,6 +147,7 @@ class Writer:
         first = not self.started
         where = self.folder.with_name(self.folder.name + ".new") if first else self.folder
         if comm.rank == 0 and first:
+            ownership.claim_live(where.parent, where.name, NAMES)  # before it appears
             shutil.rmtree(where, ignore_errors=True)
             (where / SHOTS_DIR).mkdir(parents=True)
             self.logs = {
