@@ -344,6 +344,8 @@ def _fill(model, seed: int) -> None:
 def _written_run(model, cfg, folder: Path, steps: int) -> list[dict]:
     """Save the restart state after each of ``steps`` synthetic steps; the size of state.json
     and the inode of steps.jsonl after each (rank 0)."""
+    if MPI.COMM_WORLD.rank == 0:  # the run's output folder, as a run has it
+        folder.parent.mkdir(parents=True, exist_ok=True)
     writer = restart.Writer(folder, cfg)
     seen = []
     shots: list = []
