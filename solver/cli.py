@@ -539,11 +539,17 @@ def _strip_np(argv: list[str]) -> list[str]:
 
 
 def versions() -> dict[str, str]:
-    """The versions of summary.json's ``versions`` (solver/provenance.py), and pyvista's."""
-    import pyvista
-
+    """The versions of summary.json's ``versions`` (solver/provenance.py), and pyvista's (an
+    extra, ``[plot]``: only the pictures need it)."""
     from . import provenance
 
+    try:
+        import pyvista
+    except ImportError:
+        return {
+            **provenance.versions(),
+            "pyvista": "not installed (pip install 'warpweft-fenicsx[plot]')",
+        }
     return {**provenance.versions(), "pyvista": pyvista.__version__}
 
 
@@ -901,6 +907,11 @@ def cmd_figures(args: argparse.Namespace) -> int:
     from .nonlinear import ConvergenceError
 
     comm = MPI.COMM_WORLD
+    try:
+        import pyvista  # noqa: F401
+    except ImportError:
+        message = "figures needs pyvista (the extra [plot]: pip install 'warpweft-fenicsx[plot]')"
+        return _fail(message, EXIT_INPUT) if comm.rank == 0 else EXIT_INPUT
     overrides = {f"plate.{k}": getattr(args, k) for k in ("nx", "ny") if getattr(args, k)}
     try:
         record = studies.gallery(args.out, comm=comm, overrides=overrides, quiet=args.quiet)

@@ -75,8 +75,9 @@ def fingerprint(path: Path) -> dict[str, Any]:
         path: a regular file or a folder (symbolic links are not followed).
 
     Returns:
-        ``{"kind": "file", "size": N, "sha256": H}`` or ``{"kind": "dir", "files": {REL: [N,
-        H]}}``; any other kind of entry (a symlink, a FIFO) is ``{"kind": "other"}``.
+        ``{"kind": "file", "size": N, "sha256": H}``, or for a folder
+        ``{"kind": "dir", "files": {REL: [N, H]}}``; any other kind of entry (a symlink, a
+        FIFO) is ``{"kind": "other"}``.
     """
     st = os.lstat(path)
     if stat.S_ISREG(st.st_mode):

@@ -455,8 +455,11 @@ def plan(argv: list[str], *, environ: dict[str, str] | None = None) -> Plan:
             p.rw.append(out)
             if command == "figures":
                 p.expect.append(out / FIGURES_FILE)
-        elif command in CHECKOUT_OUTPUTS:  # the checkout is read-only to a run but these
-            p.rw += [CHECKOUT / d for d in CHECKOUT_OUTPUTS[command]]
+        else:  # the checkout is read-only to a run, but for the default output folder
+            p.rw += [CHECKOUT / d for d in CHECKOUT_OUTPUTS.get(command, [])[:1]]
+        # and what the command writes into the checkout wherever its output goes (Sphinx's
+        # generated sources)
+        p.rw += [CHECKOUT / d for d in CHECKOUT_OUTPUTS.get(command, [])[1:]]
     if rewrite:
         p.argv = _rewritten(argv, rewrite)
     return p
