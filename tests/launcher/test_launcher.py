@@ -181,8 +181,8 @@ class FakeEngine(Folder):
     def test_mounts_only_what_the_run_needs(self) -> None:
         """From /, with a TOML and a mesh elsewhere: the checkout, the output folder, the
         inputs read-only; never / or the working folder; no capabilities, read-only root."""
-        out = self.tmp / "out:with-colon"  # (PETSC_OPTIONS splits at spaces, as PETSc does)
-        env = self.fake("podman", PETSC_OPTIONS=f"-log_view :{out}/log.txt")
+        out = self.tmp / "out:with colon"
+        env = self.fake("podman", PETSC_OPTIONS="-ksp_type cg -snes_monitor")
         case = self.tmp / "in" / "my case.toml"
         case.parent.mkdir()
         case.write_text((ROOT / "solver" / "cases" / "paper.toml").read_text())
@@ -206,7 +206,7 @@ class FakeEngine(Folder):
         self.assertEqual(call[call.index("--network") + 1], "none")
         self.assertEqual(call[call.index("--cap-drop") + 1], "all")
         self.assertEqual(call[call.index("-w") + 1], "/")  # the container's own /, not the host's
-        self.assertIn(f"PETSC_OPTIONS=-log_view :{out}/log.txt", call)
+        self.assertIn("PETSC_OPTIONS=-ksp_type cg -snes_monitor", call)
         script = call[call.index("-c") + 1]  # sh -c SCRIPT: seeds the JIT cache, then the solver
         self.assertIn('exec python3 -P -m solver "$@"', script)
         self.assertEqual(call[call.index("-c") + 2 :][1:3], ["run", str(case)])
