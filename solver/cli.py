@@ -986,7 +986,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
         if getattr(args, flag) is not None:
             cmd += [f"--{flag.replace('_', '-')}", getattr(args, flag)]
     code = subprocess.call(cmd, cwd=checkout() or Path.cwd())
-    if folder.is_dir():
+    if code != EXIT_INPUT and folder.is_dir():  # bad input: nothing written, nothing recorded
         try:
             ownership.record(folder, names)
         except (OSError, ownership.OwnershipError) as err:

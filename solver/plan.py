@@ -146,7 +146,7 @@ def check_path(text: str, what: str) -> Path:
         raise PlanError(f"{what} {text!r} resolves to a path over {PATH_MAX - 1} bytes")
     for p in {path, resolved}:
         if p == Path("/") or any(p == Path(d) or Path(d) in p.parents for d in SYSTEM_DIRS):
-            raise PlanError(f"{what} {text!r} is a system folder ({p}); choose another place")
+            raise PlanError(f"{what} {text!r} is in a system folder ({p}); choose another place")
     return resolved
 
 
@@ -157,17 +157,39 @@ def _output_folder(text: str, what: str = "output folder") -> Path:
     return path
 
 
-def _case_toml(case: str) -> tuple[dict, Path | None]:
-    """The raw TOML of a case (shipped name or file) and its path if it is a user's file."""
-    path = Path(case)
-    shipped_name = (
+def _file_kind(path: Path) -> str:
+    import stat
+
+    mode = os.stat(path).st_mode
+    if stat.S_ISFIFO(mode):
+        return "a named pipe"
+    if stat.S_ISSOCK(mode):
+        return "a socket"
+    if stat.S_ISCHR(mode) or stat.S_ISBLK(mode):
+        return "a device"
+    return "not a regular file"
+
+
+def _is_shipped(case: str) -> bool:
+    """A bare word (no folder, no ``.toml``) that names a shipped case (config.shipped_name)."""
+    return (
         "/" not in case
         and not case.endswith(".toml")
         and (resources.files("solver") / "cases" / f"{case}.toml").is_file()
     )
-    if not shipped_name and (case.endswith(".toml") or path.exists()):
+
+
+def _case_toml(case: str) -> tuple[dict, Path | None]:
+    """The raw TOML of a case (shipped name or file) and its path if it is a user's file."""
+    path = Path(case)
+    if not _is_shipped(case) and (case.endswith(".toml") or os.path.lexists(case)):
         if path.is_dir():
             return {}, check_path(case, "configuration")  # the program says what is wrong
+        if os.path.lexists(case):
+            check_path(case, "configuration file")  # a dangling link, a loop: one line here
+        if path.exists() and not path.is_file():
+            kind = _file_kind(path)
+            raise PlanError(f"configuration file {case!r} is {kind}, not a file")
         if not path.is_file():
             return {}, None  # the program reports it missing
         resolved = check_path(case, "configuration file")
@@ -232,6 +254,7 @@ def petsc_tokens(options: dict | None) -> list[str]:
 
 
 def _options_file_tokens(name: str) -> list[str]:
+    check_path(name, "PETSc -options_file")  # a system file is not read, not even here
     path = Path(os.path.expanduser(name))
     if not path.is_file():
         what = "a folder" if path.is_dir() else "not found" if not path.exists() else "not a file"
@@ -397,7 +420,8 @@ def plan(argv: list[str], *, environ: dict[str, str] | None = None) -> Plan:
     rewrite: dict[str, str] = {}  # flag -> the resolved path the program must be given
     if command in ("run", "converge"):
         raw, toml_path = _case_toml(args.case)
-        if toml_path is None and os.path.lexists(args.case) and environ.get(NOTE_ENV):
+        shipped = toml_path is None and _is_shipped(args.case)
+        if shipped and os.path.lexists(args.case) and environ.get(NOTE_ENV):
             kind = "folder" if os.path.isdir(args.case) else "file"
             sys.stderr.write(shadow_note(args.case, kind))
         if toml_path is not None:

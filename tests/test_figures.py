@@ -368,7 +368,7 @@ def test_private_xvfb_is_stopped_at_exit():
 def test_figures_and_demo_bad_input_is_one_line():
     bad = cli("figures", "--out", "/proc/warpweft-cannot-write")
     assert bad.returncode == 2 and bad.stderr.count("\n") == 1, bad.stderr
-    assert "cannot be written" in bad.stderr or "is a system folder" in bad.stderr
+    assert "cannot be written" in bad.stderr or "in a system folder" in bad.stderr
     unknown = cli("demo", "no_such_demo")
     assert unknown.returncode == 2 and "paper_plate" in unknown.stderr
 

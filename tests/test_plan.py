@@ -155,3 +155,13 @@ def test_a_missing_restart_folder_is_not_mounted(here: Path) -> None:
     that no checkpoint is there, in its one line."""
     p = _plan("run", "bias-extension", "--restart", "/nonexistent")
     assert Path("/nonexistent") not in p.ro
+
+
+def test_a_config_that_is_a_pipe_or_a_loop_is_one_line(here: Path) -> None:
+    os.mkfifo(here / "ff")
+    with pytest.raises(plan.PlanError, match="'ff' is a named pipe, not a file"):
+        _plan("run", "ff")
+    os.symlink(here / "lb.toml", here / "la.toml")
+    os.symlink(here / "la.toml", here / "lb.toml")
+    with pytest.raises(plan.PlanError, match="loop of symbolic links"):
+        _plan("run", "la.toml")
