@@ -562,8 +562,7 @@ def plot(record: dict[str, Any], path: Path) -> None:
     from matplotlib.lines import Line2D
     from matplotlib.patches import Patch
 
-    from .figures import finish, pyplot, sci
-    from .figures.style import log_ticks
+    from .figures import finish, log_ticks, pyplot, sci
 
     plt = pyplot()
     steps = "steps_levels" in record
