@@ -93,13 +93,13 @@ class Result:
             grid.point_data[name] = values
         if screenshot is None:
             pl = pyvista.Plotter(off_screen=off_screen)
-            pl.add_mesh(grid, scalars=name, **kwargs)
+            figures.add_field(pl, grid, name, **kwargs)  # bar in words, unit, round ticks
             pl.view_xy()
             return pl
         with figures.offscreen():
             figures.display()
             pl = pyvista.Plotter(off_screen=True)
-            pl.add_mesh(grid, scalars=name, **kwargs)
+            figures.add_field(pl, grid, name, **kwargs)
             pl.view_xy()
             image = pl.screenshot(str(screenshot), return_img=True)
             pl.close()

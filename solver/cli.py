@@ -141,6 +141,11 @@ def parser() -> argparse.ArgumentParser:
         "from its last completed step",
     )
     run.add_argument(
+        "--no-figures",
+        action="store_true",
+        help="no summary picture (summary.png: the layers' slip and pressure; static runs)",
+    )
+    run.add_argument(
         "--keep-failed",
         action="store_true",
         help="if the solve fails, keep its last iterate as fields.FAILED.xdmf (for debugging)",
@@ -305,7 +310,7 @@ def _nearest_flag(token: str, command: str) -> str:
 
 # the options of run that converge does not take (it writes its own folder); --mesh and
 # --steps are taken and refused with one line (a mesh file cannot be halved; forming is not static)
-_NOT_FOR_CONVERGE = {"help", "case", "out", "np", "series", "keep_failed"}
+_NOT_FOR_CONVERGE = {"help", "case", "out", "np", "series", "keep_failed", "no_figures"}
 
 
 def _add_converge(sub: Any, run: argparse.ArgumentParser) -> None:
@@ -514,6 +519,13 @@ def _abort_all_ranks() -> None:
     world.Abort(1)
 
 
+def _can_plot() -> bool:
+    """Whether the pictures' packages import here (pyvista and matplotlib: the [plot] extra)."""
+    import importlib.util
+
+    return all(importlib.util.find_spec(m) is not None for m in ("pyvista", "matplotlib"))
+
+
 def _committed() -> None:
     """The result is in place: from here to the exit a signal changes nothing (the commit is
     atomic against signals: exit 0 with the new result, or non-zero with the old one)."""
@@ -716,6 +728,11 @@ def cmd_run(args: argparse.Namespace, extra: list[str]) -> int:
             out.write_solution(postprocess.fields(sim.model), sim.model.mesh)
         sim.summary["output_s"] = time.perf_counter() - t_output  # the fields; summary.json aside
         out.write_json(results.SUMMARY_FILE, sim.summary)
+        if not args.no_figures and simulation.kind(cfg) == "static" and _can_plot():
+            # one picture of the layers' slip and pressure beside the summary
+            figures.render_run_summary(
+                sim.model, out.tmp / figures.RUN_SUMMARY_FIGURE, case=cfg.name
+            )
         out.commit()
     except config.InputError as err:  # the folder changed under the run (see OutputDir)
         return _fail(str(err), EXIT_INPUT) if comm.rank == 0 else EXIT_INPUT

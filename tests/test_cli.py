@@ -8,6 +8,7 @@ mesh is built (or, for mesh files and PETSc options, before any result is writte
 
 from __future__ import annotations
 
+import json
 import re
 from contextlib import contextmanager
 from dataclasses import dataclass, field
@@ -430,7 +431,8 @@ def test_a_later_run_leaves_no_file_of_an_earlier_one(tmp_path: Path) -> None:
     done = cli("run", "paper", "--nx", "8", "--ny", "4", "--quiet", "--out", str(out))
     assert done.returncode == 0, done.stderr
     left = {p.name for p in out.iterdir()}
-    assert not any(name.endswith(".png") for name in left), left
+    pictures = {name for name in left if name.endswith(".png")}
+    assert pictures == {figures.RUN_SUMMARY_FIGURE}, left  # the static run's own, alone
     assert results.STEP_SERIES_FILES["forming"] not in left and results.SUMMARY_FILE in left
 
 
@@ -451,3 +453,21 @@ def test_linear_flag_reaches_the_solver(tmp_path: Path) -> None:
     assert summary["linear_solver"]["layout"] == "blocked"
     assert summary["linear_solver"]["pc"] == "gamg"
     assert answers["iterative"] == pytest.approx(answers["direct"], rel=1e-7)
+
+
+@pytest.mark.serial_only
+def test_run_writes_a_summary_picture_unless_told_not_to(tmp_path: Path) -> None:
+    """A static run writes summary.png (the layers' slip and pressure) beside summary.json;
+    --no-figures writes none; the summary is the same either way."""
+    from solver import figures
+
+    with_fig, without = tmp_path / "a", tmp_path / "b"
+    for out, extra in ((with_fig, ()), (without, ("--no-figures",))):
+        done = cli("run", "paper-slip", "--nx", "8", "--ny", "4", "--quiet", "--out", str(out),
+                   *extra)  # fmt: skip
+        assert done.returncode == 0, done.stderr
+    png = with_fig / figures.RUN_SUMMARY_FIGURE
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 10_000
+    assert not (without / figures.RUN_SUMMARY_FIGURE).exists()
+    a, b = (json.loads((o / "summary.json").read_text()) for o in (with_fig, without))
+    assert a["reaction_right"] == b["reaction_right"] and a["max_slip"] == b["max_slip"]

@@ -121,7 +121,7 @@ def test_keep_failed(tmp_path: Path) -> None:
     assert "fields.FAILED.h5:" in xdmf and "fields.h5:" not in xdmf
     assert json.loads((out / results.FAILED_SUMMARY_FILE).read_text())["converged"] is False
     good_run(out)
-    assert set(os.listdir(out)) == {ownership.MANIFEST_FILE, "summary.json", *FIELDS}
+    assert set(os.listdir(out)) == {ownership.MANIFEST_FILE, "summary.json", "summary.png", *FIELDS}
 
 
 # --- interrupted runs ----------------------------------------------------------------------------
