@@ -71,7 +71,7 @@ def prepare(
         raise InputError("--adapt refines the generated plate; it cannot start from a mesh file")
     if cfg["forming"]["steps"] > 0:
         raise InputError("--adapt solves the static problem; forming.steps must be 0")
-    if cfg["solver"]["grid_sequence"]:
+    if cfg["solver"]["grid_sequence"] not in ("auto", 0):
         raise InputError("--adapt starts each mesh from the previous one; drop --grid-sequence")
     contact = cfg["contact"]
     if contact["friction"] != "regularised" or contact["pressure"] != "outer":

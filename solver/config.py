@@ -31,7 +31,8 @@ class InputError(ValueError):
 
 
 # --- schema -----------------------------------------------------------------------------------
-# Each leaf is (kind, default, check); kind is "float", "int", "str", "bool", "list", "table".
+# Each leaf is (kind, default, check); kind is "float", "int", "str", "bool", "list", "table",
+# or "int|auto" (the string "auto" or an integer that passes the check).
 
 POS = "> 0"
 NONNEG = ">= 0"
@@ -92,13 +93,15 @@ SCHEMA: dict[str, Any] = {
         # "substitution" is the paper's eq. (25) (see benchmarks/README.md)
         "inner": ("str", "auto", ("auto", "primal-dual", "newton", "substitution")),
         # the linear solver inside Newton: "direct" (MUMPS), "iterative" (CG + GAMG on the
-        # blocked layout), "auto" (by size); see solver/linear.py
-        "linear": ("str", "direct", ("direct", "iterative", "auto")),
+        # blocked layout), "auto" (by size, and direct where nested iteration's coarsest mesh
+        # sticks everywhere); see solver/linear.py
+        "linear": ("str", "auto", ("direct", "iterative", "auto")),
         # the variables the iterative path preconditions in: "u" (the displacements) or "wd",
         # (w, d) = ((u¹ + u²)/2, u¹ − u²) at each node (linear.WDSplit); benchmarks/wd_split.md
         "pc_variables": ("str", "u", ("u", "wd")),
-        # nested iteration: first solve on this many coarser meshes (solver/sequencing.py)
-        "grid_sequence": ("int", 0, ">= 0"),
+        # nested iteration: first solve on this many coarser meshes (solver/sequencing.py);
+        # "auto": a count by size on a static run's generated mesh, 0 elsewhere
+        "grid_sequence": ("int|auto", "auto", ">= 0"),
         "petsc": ("table", {}, None),
     },
     "output": {
@@ -350,6 +353,12 @@ def _check(value: Any, key: str, check: Any) -> None:
 
 def _leaf(value: Any, key: str, spec: tuple) -> Any:
     kind, _, check = spec
+    if kind == "int|auto":  # "auto" or a count (solver.grid_sequence)
+        if value == "auto":
+            return value
+        if isinstance(value, str) or isinstance(value, bool) or not isinstance(value, int | float):
+            raise InputError(f'{key} = {toml_value(value)}: must be "auto" or an integer {check}')
+        kind = "int"
     if kind in ("float", "int"):
         value = _number(value, key, kind)
     elif kind == "str" and not isinstance(value, str):

@@ -7,7 +7,11 @@
   both layers as the near-nullspace and Chebyshev/point-block-Jacobi smoothing,
   Eisenstat–Walker forcing (an inexact Newton step) and the multigrid interpolation kept
   across Newton and outer steps;
-- ``"auto"``: iterative from :data:`AUTO_CROSSOVER` unknowns on, direct below.
+- ``"auto"`` (the default): iterative from :data:`AUTO_CROSSOVER` unknowns on, direct below;
+  and direct at any size (within memory) where nested iteration's coarsest solve finds that
+  the layers stick everywhere (:func:`solver.sequencing.plan`): a Jacobian that hardly changes
+  between Newton steps is one factorisation, where CG + GAMG needs many iterations on the
+  stiff stick term (benchmarks/defaults.json).
 
 With ``solver.pc_variables = "wd"`` the iterative path's preconditioner works in the variables
 (w, d) = ((u¹ + u²)/2, u¹ − u²) of each node (:class:`WDSplit`); the default is "u".
@@ -29,7 +33,9 @@ from dolfinx import fem, la
 from mpi4py import MPI
 from petsc4py import PETSc
 
-# unknowns from which "auto" takes the iterative path (measured: benchmarks/README.md)
+# unknowns from which "auto" takes the iterative path (measured: benchmarks/README.md; the
+# stick/slip case at 136 x 76 (42k) is as fast either way, at 272 x 152 (167k) iterative is
+# 1.3x faster, benchmarks/growth7.json)
 AUTO_CROSSOVER = 100_000
 
 # primal-dual Newton keeps the multigrid setup of an earlier Jacobian while CG needs at most

@@ -282,13 +282,26 @@ def _run_static(
     initial,
     summarise: bool,
 ) -> Simulation:
+    given = [n for n, v in (("plate", plate), ("body_forces", body_forces)) if v is not None]
+    if initial is not None:
+        given.append("initial")
+    requested = cfg["solver"]["grid_sequence"]
+    if requested not in ("auto", 0) and given:
+        raise InputError(
+            f"solver.grid_sequence: nested iteration makes its own mesh ({', '.join(given)})"
+        )
+    sequence = sequencing.plan(cfg, given=", ".join(g.replace("_", " ") for g in given))
     coarse: list[dict[str, Any]] = []
-    t_coarse = time.perf_counter()
-    if cfg["solver"]["grid_sequence"]:
-        given = [n for n, v in (("plate", plate), ("body_forces", body_forces)) if v is not None]
-        if given or initial is not None:
-            what = ", ".join(given) or "initial"
-            raise InputError(f"solver.grid_sequence: nested iteration makes its own mesh ({what})")
+    coarse_s = 0.0
+    t0 = time.perf_counter()
+    model = build_model(cfg, comm=comm, body_forces=body_forces, plate=plate, **model_options)
+    refuse_rigid_motions(model)
+    dofs = model.V.dofmap.index_map.size_global * model.V.dofmap.index_map_bs
+    build_s = time.perf_counter() - t0
+    linear_reason = _linear_reason(cfg, model)
+    first = None
+    if sequence.levels:
+        t_coarse = time.perf_counter()
         solve = functools.partial(
             run,
             comm=comm,
@@ -297,17 +310,40 @@ def _run_static(
             model_options=model_options,
             summarise=False,
         )
-        initial, coarse = sequencing.initial_guess(cfg, solve=solve, log=log)
-    coarse_s = comm.allreduce(time.perf_counter() - t_coarse, op=MPI.MAX)
-    t0 = time.perf_counter()
-    model = build_model(cfg, comm=comm, body_forces=body_forces, plate=plate, **model_options)
-    refuse_rigid_motions(model)
-    dofs = model.V.dofmap.index_map.size_global * model.V.dofmap.index_map_bs
+        nx, ny = sequencing.coarse_sizes(cfg["plate"]["nx"], cfg["plate"]["ny"], sequence.levels)[0]
+        first = sequencing.solve_level(cfg, nx, ny, solve=solve, initial=None)
+        if cfg["solver"]["linear"] == "auto" and sequencing.sticks(first[0].model):
+            try:  # where nothing slides: one factorisation per step, if it fits
+                meshing.check_size(cfg["plate"]["nx"], cfg["plate"]["ny"], linear="direct")
+                fits = True
+            except InputError:
+                fits = False
+            if fits and model.linear != "direct":
+                model.linear = "direct"
+                linear_reason = f"auto: the coarsest mesh, {nx} x {ny}, sticks everywhere"
+            if sequence.requested == "auto":
+                sequence.reason = (
+                    f"{sequence.reason}, but {nx} x {ny} sticks everywhere: a cold start"
+                )
+                coarse.append(first[1])
+                sequence.levels, first = 0, None
+        coarse_s = time.perf_counter() - t_coarse
     log(
         f"warpweft: case {cfg.name}, {dofs} unknowns on {comm.size} rank(s), "
         f"theta = {cfg['material']['theta']:g} deg, eta = {cfg['contact']['eta']:g} MPa, "
-        f"mu = {cfg['contact']['mu']:g}, eps = {cfg['contact']['eps']:g} mm"
+        f"mu = {cfg['contact']['mu']:g}, eps = {cfg['contact']['eps']:g} mm; "
+        f"linear solver {model.linear} ({linear_reason}); {sequence.describe()}"
     )
+    if sequence.levels:
+        t_coarse = time.perf_counter()
+        auto_direct = model.linear == "direct" and cfg["solver"]["linear"] == "auto"
+        linear_coarse = "direct" if auto_direct else None
+        initial, coarse = sequencing.initial_guess(
+            cfg, solve=solve, log=log, levels=sequence.levels, first=first, linear=linear_coarse
+        )
+        coarse_s += time.perf_counter() - t_coarse
+    coarse_s = comm.allreduce(coarse_s, op=MPI.MAX)
+    t0 = time.perf_counter() - build_s  # the coarse solves are not the fine mesh's setup
     _fault_hook(comm)
     options = {**cfg["solver"]["petsc"], **(petsc_options or {})}
     newton = inner_solver(model, cfg, options=options)
@@ -397,10 +433,31 @@ def _run_static(
         "inner_solver": inner_name,
         "peak_memory_mb": linear.peak_memory_mb(comm),
     }
-    if coarse:  # the coarse solves are part of what the user waited for
-        sim.summary["wall_time_s"] += coarse_s
-        sim.summary["grid_sequence"] = {"levels": coarse, "coarse_s": coarse_s}
+    sim.summary["linear_solver"]["requested"] = cfg["solver"]["linear"]
+    sim.summary["linear_solver"]["reason"] = linear_reason
+    # the coarse solves (also a probe that ended in a cold start) are part of what the user
+    # waited for
+    sim.summary["wall_time_s"] += coarse_s
+    sim.summary["grid_sequence"] = {
+        "levels": coarse,
+        "coarse_s": coarse_s,
+        "requested": sequence.requested,
+        "used": sequence.levels,
+        "reason": sequence.reason,
+    }
     return sim
+
+
+def _linear_reason(cfg: Config, model) -> str:
+    """Why the model's linear solver is the one it is, in words (the run's first line)."""
+    choice = cfg["solver"]["linear"]
+    if choice != "auto":
+        return "solver.linear"
+    if not model.blocked:
+        return "auto: the mixed layout (exact friction or coupled pressure) is solved directly"
+    if model.linear == "iterative":
+        return f"auto: from {linear.AUTO_CROSSOVER} unknowns on"
+    return f"auto: below {linear.AUTO_CROSSOVER} unknowns"
 
 
 # --- stepped runs ---------------------------------------------------------------------------
@@ -427,7 +484,16 @@ def run_steps(
     comm = model.mesh.comm
     log = logger(comm, quiet=quiet)
     dofs = model.V.dofmap.index_map.size_global * model.V.dofmap.index_map_bs
-    log(steps.header(dofs=dofs, ranks=comm.size))
+    sequence = sequencing.plan(cfg)
+    linear_reason = (
+        "auto: a stepped run is solved directly"
+        if cfg["solver"]["linear"] == "auto"
+        else "solver.linear"
+    )
+    log(
+        f"{steps.header(dofs=dofs, ranks=comm.size)}; linear solver direct ({linear_reason}); "
+        f"{sequence.describe()}"
+    )
     resume = None
     if restart is not None:
         if not steps.restartable:
@@ -495,9 +561,13 @@ def run_steps(
         err.model = model
         raise
     finally:
+        linear_solver = linear.describe(
+            newton.snes, kind="direct", layout="mixed", iterations=newton.linear_iterations
+        )
         newton.destroy()
         if series is not None:
             series.close()
+    linear_solver.update(requested=cfg["solver"]["linear"], reason=linear_reason)
     summary: dict[str, Any] = {
         "converged": True,
         "kappa": [layer.knockdown for layer in model.layers],
@@ -505,6 +575,14 @@ def run_steps(
         "ranks": comm.size,
         **steps.summary(result),
         "parameters": cfg.data,
+        "linear_solver": linear_solver,
+        "grid_sequence": {
+            "levels": [],
+            "coarse_s": 0.0,
+            "requested": sequence.requested,
+            "used": 0,
+            "reason": sequence.reason,
+        },
     }
     if restart is not None:
         summary["restarted_from"] = {"dir": str(restart), "step": len(resume["steps"])}

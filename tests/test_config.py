@@ -56,6 +56,28 @@ def test_override_of_a_table_or_a_bad_value():
         config.load("paper").with_overrides({"contact.eta": -1.0})
 
 
+def test_the_solver_defaults_choose_by_size():
+    """solver.linear and solver.grid_sequence default to "auto"; grid_sequence takes "auto" or a
+    count, and refuses anything else in one line."""
+    solver = config.load("paper")["solver"]
+    assert (solver["linear"], solver["grid_sequence"]) == ("auto", "auto")
+    assert (
+        config.load("paper").with_overrides({"solver.grid_sequence": 3})["solver"]["grid_sequence"]
+        == 3
+    )
+    doc = BASE.replace("[solver]\n", '[solver]\ngrid_sequence = "auto"\n', 1)
+    assert config.loads(doc)["solver"]["grid_sequence"] == "auto"
+    for bad, match in (
+        ("fast", 'must be "auto" or an integer'),
+        (-1, "must be >= 0"),
+        (1.5, "must be an integer"),
+        (True, 'must be "auto" or an integer'),
+    ):
+        with pytest.raises(InputError, match=f"solver.grid_sequence = .*{match}") as err:
+            config.load("paper").with_overrides({"solver.grid_sequence": bad})
+        assert "\n" not in str(err.value)
+
+
 BASE = (ROOT / "solver" / "cases" / "paper-slip.toml").read_text()
 pytestmark = pytest.mark.serial_only  # pure Python, nothing parallel: once is enough
 

@@ -94,3 +94,48 @@ def test_grid_sequence_flag_and_two_ranks(tmp_path) -> None:
     done = cli("run", "paper", "--grid-sequence", "9", "--out", str(tmp_path / "bad"))
     assert done.returncode == 2 and len(done.stderr.strip().splitlines()) == 1, done.stderr
     assert "solver.grid_sequence = 9" in done.stderr and not (tmp_path / "bad").exists()
+
+
+def test_auto_chooses_the_levels_by_size() -> None:
+    """solver.grid_sequence = "auto" (the default): none below sequencing.AUTO_MIN_DOFS
+    unknowns, on a mesh file, a stepped run or a mesh the caller gives; above it, down to the
+    last mesh with at least COARSEST_DOFS unknowns (about 34 x 19)."""
+    paper = config.load("paper")
+    assert paper["solver"]["grid_sequence"] == "auto"
+    small = sequencing.plan(paper)
+    assert (small.requested, small.levels) == ("auto", 0) and "below" in small.reason
+    sizes = {(272, 152): 3, (544, 304): 4, (816, 456): 4, (2720, 1520): 6}
+    for (nx, ny), levels in sizes.items():
+        plan = sequencing.plan(paper.with_overrides({"plate.nx": nx, "plate.ny": ny}))
+        assert plan.levels == levels, (nx, ny, plan)
+        coarsest = sequencing.coarse_sizes(nx, ny, levels)[0]
+        assert sequencing.vertex_dofs(*coarsest) >= sequencing.COARSEST_DOFS
+    large = paper.with_overrides({"plate.nx": 816, "plate.ny": 456})
+    assert sequencing.plan(large, given="plate").levels == 0
+    assert sequencing.plan(large.with_overrides({"forming.steps": 2})).levels == 0
+    assert sequencing.plan(large.with_overrides({"solver.grid_sequence": 2})).levels == 2
+    assert "grid sequence 4 levels (auto: " in sequencing.plan(large).describe()
+
+
+@pytest.mark.parametrize(("case", "nested"), [("paper", False), ("paper-slip", True)])
+def test_auto_probes_the_coarsest_mesh(monkeypatch, case, nested) -> None:
+    """With the thresholds lowered to a small mesh: where the coarsest mesh slides (paper-slip)
+    the defaults solve nested; where it sticks everywhere (paper), a cold start with the direct
+    solver, and the probe is recorded (used = 0, one level)."""
+    monkeypatch.setattr(sequencing, "AUTO_MIN_DOFS", 1000)
+    cfg = config.load(case).with_overrides({"plate.nx": 68, "plate.ny": 38})
+    lines: list[str] = []
+
+    def logger(comm, quiet=False):  # the coarse solves are quiet
+        return (lambda message: None) if quiet else lines.append
+
+    monkeypatch.setattr(simulation, "logger", logger)
+    s = simulation.run(cfg, comm=COMM).summary
+    block = s["grid_sequence"]
+    assert block["requested"] == "auto" and len(block["levels"]) == 1
+    assert block["used"] == (1 if nested else 0)
+    assert s["linear_solver"]["kind"] == "direct" and s["linear_solver"]["requested"] == "auto"
+    first = lines[0]
+    assert first.startswith(f"warpweft: case {case}, ") and "; linear solver direct (" in first
+    assert ("grid sequence 1 level (auto" in first) == nested, first
+    assert ("sticks everywhere: a cold start" in first) == (not nested), first
