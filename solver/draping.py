@@ -40,6 +40,33 @@ displacement u^α is a 3-vector field on it.  This is a third kinematics for the
 
 The punch stroke is applied in ``forming.steps`` load steps by
 :func:`solver.simulation.solve_steps` (its predictor, step cutting and outer pressure loop).
+
+**How a step converges** (issue 27).  At the early strokes the blank between the punch and the
+die is slack (only the holder's friction tensions it), and Newton stalls on its near-mechanism.
+Two parts replace the proximal outer loop as the way a step converges (``inner = "ptc"``, the
+default; ``"proximal"`` keeps the old way):
+
+* the **preform** (:meth:`DrapingModel.preform`): at the first step the flat blank is lifted onto
+  the tools as a tensioned membrane (a scalar obstacle problem);
+* **pseudo-transient continuation** (:mod:`solver.draping_newton`): (J + σM)δu = −F with σ
+  driven to 0 as |F| falls, the pressure p(u) updated at every iteration.  F has no proximal
+  term, so the state accepted is the equilibrium of the stated problem to the driver's
+  tolerance, and the driver's pressure loop then finds it converged (no Newton iteration).
+
+Both run from :meth:`DrapingModel.lift_boundary_values`, which the driver calls at the start of
+the pressure loop (solver/simulation.py has no hook of its own for a model's step solver).  The
+step's linear solves are counted in its record (``ptc_iterations``) and in the summary's
+``newton_iterations``.
+
+**The probe** (summary keys).  ``shear_angle_at_probe_deg`` is γ of the blank at the probe
+point (the material point ``probe`` mm from the centre along the diagonal), evaluated exactly
+there in the cell that holds it, and ``kinematic_shear_angle_at_probe_deg`` is the net's γ at
+the same point: the two are point values.  ``shear_angle_at_probe_disc_deg`` and
+``kinematic_shear_angle_at_probe_disc_deg`` average both fields over the disc of
+``probe_disc_radius_mm`` (0.75 of a cell) at the same ``probe_disc_samples`` points (12 × 12
+sub-cell centres per cell).  ``shear_angle_at_probe_gauss_disc_deg`` is what
+``shear_angle_at_probe_deg`` was before issue 27: the disc average sampled at the 2 × 2 Gauss
+points of the cells.
 """
 
 from __future__ import annotations
@@ -66,6 +93,24 @@ TINY = 1e-12  # mm², keeps the distance to the axis off 0 (its derivative there
 # step, down to PROXIMAL_MIN times draping.viscosity (a smaller c gives longer proximal steps)
 PROXIMAL_RTOL = 1e-3
 PROXIMAL_MIN = 0.1
+# the preform (DrapingModel.preform): the lift w of the start of a step's Newton solve onto the
+# tools, a membrane under the isotropic tension PREFORM_TENSION (N/mm) pressed by the tools'
+# penalties, solved by Newton to PREFORM_RTOL of its first residual in at most PREFORM_MAX_IT
+PREFORM_TENSION = 1.0
+PREFORM_RTOL = 1e-8
+PREFORM_MAX_IT = 50
+# when the preform lifts the start of a step: "first" (the steps from the flat blank, stroke 0),
+# "every" step, or "never"
+PREFORM = "first"
+PROBE_SUBCELLS = 12  # the probe's disc is sampled at 12 × 12 points per cell
+# how a load step converges: "ptc", pseudo-transient continuation with the pressure inside it
+# (solver/draping_newton.py), or "proximal", SNES Newton on the proximal problem in the outer
+# pressure loop until the proximal force is negligible (settle)
+INNER = "ptc"
+PTC_MAX_IT = 40
+# whether a step starts from the driver's predictor (the extrapolated increment) or from u_old:
+# from u_old the 16 × 16 run needed more than 120 steps (cut) to 25 mm
+EXTRAPOLATE = True  # Ψtc's iterations in a step before it is cut
 
 
 # --- the tools: signed distances, positive outside the solid ------------------------------------
@@ -137,9 +182,35 @@ class DrapingModel(TwoLayerModel):
     BLOCKED_LAYOUT = False
     proportional = True  # the predictor extrapolates the last increment
 
-    def __init__(self, plate: Plate, cfg: Config) -> None:
+    def __init__(
+        self,
+        plate: Plate,
+        cfg: Config,
+        *,
+        preform: str | None = None,
+        inner: str | None = None,
+        ptc_options: dict[str, float] | None = None,
+    ) -> None:
+        """``preform``: when a step's Newton solve starts from the preform (see
+        :meth:`preform`): "first", "every" or "never"; by default :data:`PREFORM`.  ``inner``:
+        how a step converges, "ptc" or "proximal" (:data:`INNER`); ``ptc_options``: keywords of
+        :class:`draping_newton.PseudoTransient` (max_it, shrink, growth)."""
         dcfg = cfg["draping"]
         self.dcfg = dcfg
+        self.inner = INNER if inner is None else inner
+        if self.inner not in ("ptc", "proximal"):
+            raise ValueError(f"inner = {self.inner!r}: 'ptc' or 'proximal'")
+        self.ptc = None
+        self.ptc_iterations = 0  # Ψtc's accepted iterations in the current step
+        self.ptc_rejected = 0
+        self._scale = 0.0
+        self.preform_mode = PREFORM if preform is None else preform
+        self.extrapolate = EXTRAPOLATE
+        if self.preform_mode not in ("first", "every", "never"):
+            raise ValueError(f"preform = {self.preform_mode!r}: 'first', 'every' or 'never'")
+        self._lifts = 0
+        self.preform_iterations = 0  # the preform's Newton iterations in the current step
+        self.preform_total = 0  # and in the whole run (cut steps too)
         self.tools_on = dcfg["stroke"] > 0
         self.last_viscous = 0.0
         self.last_proximal_force = 0.0
@@ -159,6 +230,11 @@ class DrapingModel(TwoLayerModel):
         test = ufl.TestFunction(self.V)
         self._proximal_force = fem.form(ufl.derivative(self.viscous, self.u, test))
         self._elastic_force = fem.form(ufl.derivative(self.elastic, self.u, test))
+        if self.tools_on and self.inner == "ptc":
+            from .draping_newton import PseudoTransient
+
+            options = {"max_it": PTC_MAX_IT, **(ptc_options or {})}
+            self.ptc = PseudoTransient(self, sigma0=dcfg["viscosity"] or 1e-2, **options)
 
     # --- the terms the plane model does not have -------------------------------------------------
 
@@ -218,6 +294,7 @@ class DrapingModel(TwoLayerModel):
         self.contact = contact
         if self.tools_on:
             self._set_up_holder()
+            self._set_up_preform()
         return self.layer_gap + self.stabilisation + self.viscous + self.contact
 
     def complete_residual(self, residual: ufl.Form, v) -> ufl.Form:
@@ -230,11 +307,11 @@ class DrapingModel(TwoLayerModel):
 
     # --- tools ---------------------------------------------------------------------------------
 
-    def _tools(self) -> list[dict[str, Any]]:
+    def _tools(self, x=None) -> list[dict[str, Any]]:
         """Each tool: its gap g(x̄), the unit normal n = ∇g, the contact pressure p_t and the
-        tool's displacement during the step."""
+        tool's displacement during the step (at the point x, by default the mean surface x̄)."""
         d = self.dcfg
-        xv = ufl.variable(self.x)
+        xv = ufl.variable(self.x if x is None else x)
         zero3 = ufl.as_vector([0.0, 0.0, 0.0])
         up = ufl.as_vector([0.0, 0.0, 1.0])
         Rd, rd = d["die_opening_radius"], d["die_entry_radius"]
@@ -273,6 +350,89 @@ class DrapingModel(TwoLayerModel):
             }
         )
         return tools
+
+    def _set_up_preform(self) -> None:
+        """The forms of the preform: a lift w (P1) of the current mean surface along z, the
+        minimiser of (T/2)∫|∇w|² + Σ_tools (k/2)⟨−g(x̄ + w e_z)⟩² (see :meth:`preform`)."""
+        from dolfinx.fem import petsc as fem_petsc
+        from petsc4py import PETSc
+
+        N = self.N
+        self.w_pre = fem.Function(N, name="preform lift")
+        w = self.w_pre
+        x = self.x + w * ufl.as_vector([0.0, 0.0, 1.0])
+        T = fem.Constant(self.mesh, default_scalar_type(PREFORM_TENSION))
+        energy = 0.5 * T * ufl.dot(ufl.grad(w), ufl.grad(w)) * self.dx
+        for tool in self._tools(x):
+            energy = energy + penalty_energy(tool["g"], self.k) * self.dx
+        v, dw = ufl.TestFunction(N), ufl.TrialFunction(N)
+        F = ufl.derivative(energy, w, v)
+        self._pre_energy = fem.form(energy)
+        self._pre_F = fem.form(F)
+        self._pre_J = fem.form(ufl.derivative(F, w, dw))
+        self._pre_A = fem_petsc.create_matrix(self._pre_J)
+        self._pre_b = fem_petsc.create_vector(self._pre_F)
+        self._pre_dw = self._pre_b.duplicate()
+        ksp = self._pre_ksp = PETSc.KSP().create(self.mesh.comm)
+        ksp.setOperators(self._pre_A)
+        ksp.setType("preonly")
+        ksp.getPC().setType("lu")
+        ksp.getPC().setFactorSolverType("mumps")
+        # where w goes in u: the z component of each layer
+        self._pre_z = []
+        for layer in range(2):
+            space, dofs = self.V.sub(layer).sub(2).collapse()
+            self._pre_z.append((fem.Function(space), np.asarray(dofs)))
+
+    def preform(self) -> int:
+        """Lift the current u onto the tools: both layers by the same w e_z, w the minimiser of
+        a membrane under an isotropic tension T pressed by the tools' penalties (a convex
+        obstacle problem of the mean surface, by Newton with a backtracking line search on its
+        energy).  The step's Newton solve then starts from a tensioned surface that fits the
+        tools, not from the flat blank, whose out-of-plane stiffness is nil.  The preform is
+        only a starting point: the state accepted is the equilibrium of the stated problem.
+        Returns its Newton iterations."""
+        from dolfinx.fem import petsc as fem_petsc
+        from petsc4py import PETSc
+
+        w, b, A, dw = self.w_pre, self._pre_b, self._pre_A, self._pre_dw
+        w.x.array[:] = 0.0
+        comm = self.mesh.comm
+
+        def residual() -> float:
+            with b.localForm() as local:
+                local.set(0.0)
+            fem_petsc.assemble_vector(b, self._pre_F)
+            b.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
+            return b.norm()
+
+        def energy() -> float:
+            return comm.allreduce(fem.assemble_scalar(self._pre_energy), op=MPI.SUM)
+
+        f0 = fnorm = residual()
+        its = 0
+        while its < PREFORM_MAX_IT and fnorm > PREFORM_RTOL * f0 and fnorm > 0:
+            A.zeroEntries()
+            fem_petsc.assemble_matrix(A, self._pre_J)
+            A.assemble()
+            self._pre_ksp.solve(b, dw)
+            its += 1
+            start, e0 = w.x.petsc_vec.copy(), energy()
+            step = 1.0
+            for _ in range(30):  # backtracking on the energy (the penalties switch on and off)
+                start.copy(w.x.petsc_vec)
+                w.x.petsc_vec.axpy(-step, dw)
+                w.x.scatter_forward()
+                if energy() <= e0:
+                    break
+                step *= 0.5
+            start.destroy()
+            fnorm = residual()
+        for f, dofs in self._pre_z:
+            f.interpolate(w)
+            self.u.x.array[dofs] += f.x.array
+        self.u.x.scatter_forward()
+        return its
 
     def _tool_friction(self, tool: dict[str, Any]) -> ufl.core.expr.Expr:
         """The friction force density on the blank from a tool, μ_t p_t ∂ρ_ε(w_T) (it opposes
@@ -320,12 +480,51 @@ class DrapingModel(TwoLayerModel):
         proximal weight c at draping.viscosity (the pressure loop may lower it)."""
         self.stroke.value = t * self.dcfg["stroke"]
         self.supports.set(t)
-        self.c_visc.value = self.dcfg["viscosity"]
+        self.c_visc.value = 0.0 if self.ptc is not None else self.dcfg["viscosity"]
+        self._lifts = 0
+        self.preform_iterations = 0
+        self.ptc_iterations = 0
+        self.ptc_rejected = 0
 
     def lift_boundary_values(self) -> None:
-        """The boundary values into u, and u as the viscous term's reference (a solve's start)."""
+        """The boundary values into u, and u as the viscous term's reference (a solve's start).
+
+        :func:`solver.simulation.solve_steps` calls it twice per attempt at a step: on u_old,
+        to measure the step's load (its tolerance), then at the start of the pressure loop on
+        the predicted u.  At that second call, the preform lifts u onto the tools (at the steps
+        that ``preform`` names)."""
         super().lift_boundary_values()
+        self._lifts += 1
+        first = float(self.stroke_old.value) == 0.0
+        wanted = self.preform_mode == "every" or (self.preform_mode == "first" and first)
+        if self.tools_on and self._lifts == 2 and not self.extrapolate:
+            self.u.x.array[:] = self.u_old.x.array  # the step starts from the last state
+            super().lift_boundary_values()
+        if self.tools_on and self._lifts == 2 and wanted:
+            its = self.preform()
+            self.preform_iterations += its
+            self.preform_total += its
         self.u_ref.x.array[:] = self.u.x.array
+        if self.ptc is not None and self._lifts == 1:  # the driver's load scale, as it has it
+            self._scale = max(self._scale, self.ptc.residual())
+        if self.ptc is not None and self._lifts == 2:
+            self._solve_ptc()
+
+    def _solve_ptc(self) -> None:
+        """The step by pseudo-transient continuation (:mod:`solver.draping_newton`) to the
+        driver's tolerance, atol_factor times the load scale; the pressure loop that follows
+        then finds the state converged (no Newton iteration, p unchanged)."""
+        from .draping_newton import StepFailed
+        from .nonlinear import ConvergenceError
+
+        scfg = self.cfg["solver"]
+        atol = scfg["atol_factor"] * max(self._scale, 1e-300)
+        try:
+            out = self.ptc.solve(atol=atol, outer_tol=scfg["outer_tol"])
+        except StepFailed as err:
+            raise ConvergenceError(str(err), []) from None
+        self.ptc_iterations += out["iterations"]
+        self.ptc_rejected += out["rejected"]
 
     def update_pressure(self, target: fem.Function) -> None:
         """target ← p(u) (eqs. 10–11), in DG0; the viscous term's reference moves to u (its
@@ -443,6 +642,8 @@ class Probes:
         disc = ufl.conditional(ufl.le(r2, radius**2), 1.0, 0.0)
         self.disc_area = self._sum(fem.form(disc * m.dx))
         self.disc_gamma = fem.form(disc * m.shear_ufl * m.dx)
+        self.disc_radius = radius
+        self._set_up_sampling(radius)
         if m.tools_on:
             self.punch_force = m.punch_force_form()
             self.penetration = fem.Function(m.N)
@@ -450,6 +651,92 @@ class Probes:
 
     def _sum(self, form: fem.Form) -> float:
         return float(self.comm.allreduce(fem.assemble_scalar(form), op=MPI.SUM))
+
+    def _set_up_sampling(self, radius: float) -> None:
+        """The samples of γ at the probe, the same for the mechanics and the net: the probe
+        point itself (in the cell of lowest global index that holds it), and the disc of
+        ``radius`` around it, sampled at the centres of a PROBE_SUBCELLS × PROBE_SUBCELLS grid
+        of sub-cells of every cell (each sample weighted with its sub-cell's area)."""
+        from dolfinx import geometry
+
+        m = self.model
+        mesh = m.mesh
+        tdim = mesh.topology.dim
+        cmap = mesh.geometry.cmap
+        gdim = mesh.geometry.dim
+        n_local = mesh.topology.index_map(tdim).size_local
+        to_global = mesh.topology.index_map(tdim).local_to_global
+        point = np.array([[*self.probe_point, 0.0]])
+        tree = geometry.bb_tree(mesh, tdim)
+        hits = geometry.compute_colliding_cells(
+            mesh, geometry.compute_collisions_points(tree, point), point
+        ).links(0)
+        hits = np.asarray([c for c in hits if c < n_local], dtype=np.int32)
+        big = np.iinfo(np.int64).max
+        mine = int(to_global(hits).min()) if hits.size else big
+        owner = self.comm.allreduce(mine, op=MPI.MIN)
+        ref = np.zeros(tdim)
+        self.point_cell = None
+        if owner != big and mine == owner:
+            cell = int(hits[np.argmin(to_global(hits))])
+            nodes = mesh.geometry.x[mesh.geometry.dofmap[cell]][:, :gdim]
+            ref = cmap.pull_back(point[:, :gdim], nodes)[0][:tdim]
+            self.point_cell = np.array([cell], dtype=np.int32)
+        ref = self.comm.allreduce(ref, op=MPI.SUM)  # the owner's reference coordinates
+        self.point_expr = fem.Expression(m.shear_ufl, ref.reshape(1, tdim))
+        # the disc: sub-cell centres in the reference cell, mapped to the owned cells near it
+        n = PROBE_SUBCELLS
+        t = (np.arange(n) + 0.5) / n
+        sub = np.array([[a, b] for a in t for b in t])
+        self.disc_expr = fem.Expression(m.shear_ufl, sub)
+        area = fem.assemble_vector(fem.form(ufl.TestFunction(m.Q) * m.dx)).array[:n_local]
+        cells, xs, ws = [], [], []
+        for cell in range(n_local):
+            nodes = mesh.geometry.x[mesh.geometry.dofmap[cell]][:, :gdim]
+            if np.min(np.hypot(*(nodes[:, :2] - self.probe_point).T)) > radius + np.ptp(
+                nodes[:, 0]
+            ) + np.ptp(nodes[:, 1]):
+                continue
+            x = cmap.push_forward(sub, nodes)[:, :2]
+            inside = np.hypot(*(x - self.probe_point).T) <= radius
+            if inside.any():
+                cells.append(cell)
+                xs.append(np.where(inside[:, None], x, np.nan))
+                ws.append(np.where(inside, area[cell] / n**2, 0.0))
+        self.disc_cells = np.array(cells, dtype=np.int32)
+        self.disc_points = np.concatenate(xs) if xs else np.zeros((0, 2))  # NaN: outside
+        self.disc_weights = np.concatenate(ws) if ws else np.zeros(0)
+        self.disc_samples = self.comm.allreduce(int(np.count_nonzero(self.disc_weights)))
+
+    def probe_values(self) -> tuple[float, float]:
+        """γ of the blank (degrees) at the probe point and its average over the disc, both
+        from the same field evaluated at the sample points."""
+        m = self.model
+        point = 0.0
+        if self.point_cell is not None:
+            point = float(self.point_expr.eval(m.mesh, self.point_cell).ravel()[0])
+        point = self.comm.allreduce(point, op=MPI.SUM)
+        total = 0.0
+        if self.disc_cells.size:
+            values = self.disc_expr.eval(m.mesh, self.disc_cells).ravel()
+            total = float(np.sum(self.disc_weights * values))
+        weight = self.comm.allreduce(float(np.sum(self.disc_weights)), op=MPI.SUM)
+        return point, self.comm.allreduce(total, op=MPI.SUM) / weight
+
+    def kinematic_probe_values(self, cfg: Config) -> tuple[float, float]:
+        """γ of the pin-jointed net (degrees) draped over the punch at full stroke, at the
+        same material points as :meth:`probe_values`: the probe point and the disc average."""
+        th = math.radians(cfg["material"]["theta"])
+        rot = np.array([[math.cos(th), math.sin(th)], [-math.sin(th), math.cos(th)]])  # Rᵀ
+        inside = self.disc_weights > 0
+        local = (self.disc_points[inside] - np.array(self.model.centre)) @ rot.T
+        q = (np.array(self.probe_point) - np.array(self.model.centre)) @ rot.T
+        reach = max(float(np.max(np.abs(q))) + self.disc_radius, 0.0)
+        net = _probe_net(cfg, reach)
+        point = net.shear_at(*q)
+        total = float(np.sum(self.disc_weights[inside] * [net.shear_at(a, b) for a, b in local]))
+        weight = self.comm.allreduce(float(np.sum(self.disc_weights)), op=MPI.SUM)
+        return point, self.comm.allreduce(total, op=MPI.SUM) / weight
 
     def measure(self, locking_angle: float) -> dict[str, Any]:
         m = self.model
@@ -471,8 +758,14 @@ class Probes:
             "stabilisation_energy_fraction": stab / (elastic + stab) if elastic + stab > 0 else 0.0,
             "proximal_force_ratio": m.last_proximal_force / max(m.elastic_force_norm(), 1e-300),
             "wrinkling_area_fraction": self._sum(self.wrinkled) / self.area,
-            "shear_angle_at_probe_deg": self._sum(self.disc_gamma) / self.disc_area,
+            "shear_angle_at_probe_gauss_disc_deg": self._sum(self.disc_gamma) / self.disc_area,
+            "preform_iterations": m.preform_iterations,
+            "ptc_iterations": m.ptc_iterations,
+            "ptc_rejected": m.ptc_rejected,
         }
+        point, disc = self.probe_values()
+        out["shear_angle_at_probe_deg"] = point
+        out["shear_angle_at_probe_disc_deg"] = disc
         if m.tools_on:
             out["punch_force_N"] = self._sum(self.punch_force)
             self.penetration.interpolate(self.penetration_expr)
@@ -491,7 +784,8 @@ def progress(record: dict[str, Any]) -> str:
     """One line per accepted step: stroke, Newton iterations, punch force, shear, slip."""
     return (
         f"step {record['step']:3d}: stroke {record['punch_stroke_mm']:7.3f} mm, newton "
-        f"{record['newton_iterations']:3d} its ({record['outer_iterations']} outer), punch force "
+        f"{record['newton_iterations'] + record.get('ptc_iterations', 0):3d} its "
+        f"({record['outer_iterations']} outer), punch force "
         f"{record['punch_force_N']:9.4g} N, max gamma {record['max_shear_angle_deg']:6.2f} deg, "
         f"slip {100 * record['slip_fraction']:6.2f} %"
     )
@@ -500,25 +794,30 @@ def progress(record: dict[str, Any]) -> str:
 # --- the kinematic reference ---------------------------------------------------------------------
 
 
+def _probe_net(cfg: Config, reach: float):
+    """The pin-jointed net draped over the punch at full stroke from its pole, reaching the
+    fibre coordinates |u|, |v| ≤ reach."""
+    d = cfg["draping"]
+    R, s = d["punch_radius"], d["stroke"]
+    spacing = d["fishnet_spacing"]
+    return fishnet.drape(
+        fishnet.Mould.sphere(R, (0.0, 0.0, s - R)),
+        start=(0.0, 0.0, s),
+        d=spacing,
+        n=int(math.ceil(reach / spacing)) + 2,
+        theta_deg=cfg["material"]["theta"],
+    )
+
+
 def kinematic_shear_at_probe(cfg: Config) -> float:
     """γ (degrees) of the pin-jointed net draped over the punch at full stroke, from its pole,
     at the probe's fibre coordinates (the same material point as the mechanical probe)."""
     d = cfg["draping"]
-    R, s = d["punch_radius"], d["stroke"]
     th = math.radians(cfg["material"]["theta"])
     q = d["probe"] / math.sqrt(2.0) * np.array([1.0, 1.0])
     u = math.cos(th) * q[0] + math.sin(th) * q[1]  # Rᵀ q
     v = -math.sin(th) * q[0] + math.cos(th) * q[1]
-    spacing = d["fishnet_spacing"]
-    n = int(math.ceil(max(abs(u), abs(v)) / spacing)) + 2
-    net = fishnet.drape(
-        fishnet.Mould.sphere(R, (0.0, 0.0, s - R)),
-        start=(0.0, 0.0, s),
-        d=spacing,
-        n=n,
-        theta_deg=cfg["material"]["theta"],
-    )
-    return net.shear_at(u, v)
+    return _probe_net(cfg, max(abs(u), abs(v))).shear_at(u, v)
 
 
 def kinematic_map_difference(
@@ -705,23 +1004,38 @@ class Steps:
         steps = result.steps
         last = steps[-1]
         cfg = self.cfg
-        kin = kinematic_shear_at_probe(cfg) if self.kinematics and self.model.tools_on else math.nan
+        kin = kin_disc = math.nan
+        if self.kinematics and self.model.tools_on:
+            kin, kin_disc = self.probes.kinematic_probe_values(cfg)
         self.draping = {
             "punch_stroke_mm": [s["punch_stroke_mm"] for s in steps],
             "punch_force_N": [s["punch_force_N"] for s in steps],
             "max_shear_angle_deg": last["max_shear_angle_deg"],
+            # the probe: γ at the probe point, of the blank and of the net (like with like),
+            # and both averaged over the same disc with the same samples
             "shear_angle_at_probe_deg": last["shear_angle_at_probe_deg"],
             "kinematic_shear_angle_at_probe_deg": kin,
+            "shear_angle_at_probe_disc_deg": last["shear_angle_at_probe_disc_deg"],
+            "kinematic_shear_angle_at_probe_disc_deg": kin_disc,
+            "shear_angle_at_probe_gauss_disc_deg": last["shear_angle_at_probe_gauss_disc_deg"],
+            "probe_disc_radius_mm": self.probes.disc_radius,
+            "probe_disc_samples": self.probes.disc_samples,
             "max_tool_penetration_mm": max(s["max_tool_penetration_mm"] for s in steps),
             "wrinkling_area_fraction": last["wrinkling_area_fraction"],
             "slip_area_fraction": last["slip_fraction"],
             "stabilisation_energy_fraction": max(s["stabilisation_energy_fraction"] for s in steps),
+            "stabilisation_energy_fraction_per_step": [
+                s["stabilisation_energy_fraction"] for s in steps
+            ],
         }
         if self.kinematics and self.model.tools_on:  # the whole map on the punch, at full stroke
             self.draping["kinematic_map_difference"] = kinematic_map_difference(self.model)
+        ptc = self.model.ptc
+        # the linear solves of the whole system: SNES's Newton steps, and Ψtc's (every attempt)
+        linear_solves = sum(result.newton_iterations) + (ptc.linear_solves if ptc else 0)
         return {
             "outer_iterations": sum(s["outer_iterations"] for s in steps),
-            "newton_iterations": sum(result.newton_iterations),
+            "newton_iterations": linear_solves,
             "step_cuts": result.cuts,
             "steps": steps,
             "draping": self.draping,
@@ -732,7 +1046,9 @@ class Steps:
         d = summary["draping"]
         return (
             f"shear angle at the probe {d['shear_angle_at_probe_deg']:.2f} deg (pin-jointed net "
-            f"{d['kinematic_shear_angle_at_probe_deg']:.2f} deg); max "
+            f"{d['kinematic_shear_angle_at_probe_deg']:.2f} deg), over the "
+            f"{d['probe_disc_radius_mm']:.3g} mm disc {d['shear_angle_at_probe_disc_deg']:.2f} "
+            f"deg (net {d['kinematic_shear_angle_at_probe_disc_deg']:.2f} deg); max "
             f"{d['max_shear_angle_deg']:.2f} deg; wrinkling "
             f"{100 * d['wrinkling_area_fraction']:.2f} %; stabilisation "
             f"{100 * d['stabilisation_energy_fraction']:.3f} % of the energy"

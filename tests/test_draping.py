@@ -194,11 +194,50 @@ def test_hemisphere_0_90_shear_map_has_the_four_fold_symmetry(hemisphere_run):
 
 def test_stabilisation_share_is_below_one_percent(hemisphere_run):
     """The issue's bound: stabilisation (hinge bending + proximal term) < 1 % of the energy at
-    every converged step; each step ends with its proximal force below 1e-3 of the elastic
-    forces."""
+    every converged step, reported per step in the draping block; each step ends with its
+    proximal force below 1e-3 of the elastic forces."""
     _, sim = hemisphere_run
-    assert sim.summary["draping"]["stabilisation_energy_fraction"] < 0.01
+    d = sim.summary["draping"]
+    assert d["stabilisation_energy_fraction"] < 0.01
+    per_step = d["stabilisation_energy_fraction_per_step"]
+    assert len(per_step) == len(sim.result.steps) and max(per_step) < 0.01
+    assert max(per_step) == d["stabilisation_energy_fraction"]
     assert all(s["proximal_force_ratio"] <= draping.PROXIMAL_RTOL for s in sim.result.steps)
+
+
+def test_steps_converge_in_few_newton_iterations(hemisphere_run):
+    """Pseudo-transient continuation from the preform (issue 27): the 8 mm stroke in 4 steps
+    on 11 × 11 takes a few linear solves per step (the proximal outer loop took 500 for the
+    first step on 16 × 16), and the pressure loop that follows finds each step converged."""
+    _, sim = hemisphere_run
+    steps = sim.result.steps
+    assert sim.summary["newton_iterations"] <= 15 * len(steps)
+    assert all(s["outer_iterations"] == 1 and s["newton_iterations"] == 0 for s in steps)
+
+
+def test_probe_samples_both_fields_alike(comm):
+    """A uniform simple shear u¹ = u² = (s Y, 0, 0) has γ = atan s everywhere: the probe's
+    point value and its disc average (the same samples as the net's) both give it, and so does
+    the Gauss disc average of the former key."""
+    cfg = _hemisphere()
+    model = draping.DrapingModel(draping.blank(cfg, comm=comm), cfg)
+    s = 0.2
+    X = ufl.SpatialCoordinate(model.mesh)
+    shear = ufl.as_vector([s * X[1], 0.0, 0.0])
+    for layer in range(2):
+        space, dofs = model.V.sub(layer).collapse()
+        f = fem.Function(space)
+        f.interpolate(fem.Expression(shear, space.element.interpolation_points()))
+        model.u.x.array[dofs] = f.x.array
+    model.u.x.scatter_forward()
+    probes = draping.Probes(model)
+    point, disc = probes.probe_values()
+    expected = math.degrees(math.atan(s))
+    assert point == pytest.approx(expected, rel=1e-10)
+    assert disc == pytest.approx(expected, rel=1e-10)
+    out = probes.measure(90.0)
+    assert out["shear_angle_at_probe_gauss_disc_deg"] == pytest.approx(expected, rel=1e-10)
+    assert probes.disc_samples > 100
 
 
 def test_parallel_equals_serial(comm, hemisphere_run):
@@ -280,6 +319,13 @@ def test_cli_hemisphere(tmp_path):
         "slip_area_fraction",
         "stabilisation_energy_fraction",
         "kinematic_map_difference",
+        # beside them (issue 27): the probe sampled alike for both fields, the share per step
+        "shear_angle_at_probe_disc_deg",
+        "kinematic_shear_angle_at_probe_disc_deg",
+        "shear_angle_at_probe_gauss_disc_deg",
+        "probe_disc_radius_mm",
+        "probe_disc_samples",
+        "stabilisation_energy_fraction_per_step",
     }
     assert set(s["draping"]) == keys
     assert set(s["draping"]["kinematic_map_difference"]) >= {"l2_deg", "max_deg", "contact_cells"}
