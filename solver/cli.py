@@ -1075,8 +1075,8 @@ def confine(argv: list[str]) -> str | None:
         plan.plan(argv)
     except plan.PlanError as err:
         return str(err)
-    except SystemExit:  # the parser's own errors are reported by main's parse
-        return None
+    except SystemExit:  # a stray argument: its line is said already
+        return ""
     return None
 
 
@@ -1096,8 +1096,8 @@ def _main(argv: list[str], args: argparse.Namespace, extra: list[str]) -> int:
     _handle_signals(_on_signal)
     if args.command in ("run", "converge", "figures", "demo", "bench", "docs"):
         refused = confine(argv)
-        if refused:
-            return _fail(refused, EXIT_INPUT) if _rank() == 0 else EXIT_INPUT
+        if refused is not None:
+            return _fail(refused, EXIT_INPUT) if refused and _rank() == 0 else EXIT_INPUT
     if args.command in ("run", "converge", "figures") and not args.version:
         # PETSc's initialisation installs its own handlers (SIGHUP among them: its banner and
         # an MPI abort); ours go back on top, so that every signal ends the run in one line

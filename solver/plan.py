@@ -153,7 +153,7 @@ def check_path(text: str, what: str) -> Path:
 def _output_folder(text: str, what: str = "output folder") -> Path:
     path = check_path(text, what)
     if path.exists() and not path.is_dir():
-        raise PlanError(f"{what} {text!r} is a file, not a folder")
+        raise PlanError(f"{what} {text!r} cannot be written: it is a file, not a folder")
     return path
 
 
@@ -430,7 +430,7 @@ def plan(argv: list[str], *, environ: dict[str, str] | None = None) -> Plan:
         if mesh and (Path(os.path.expanduser(mesh)).exists() or os.path.islink(mesh)):
             path, moved = _resolved(mesh, "mesh file", raw=_typed(argv, "--mesh"))
             if path.is_dir():
-                raise PlanError(f"mesh file {mesh!r} is a folder, not a .msh file")
+                raise PlanError(f"plate.mesh_file = {mesh!r} is a folder, not a .msh file")
             p.ro.append(path)
             if moved:
                 rewrite["--mesh"] = str(path)
@@ -447,12 +447,16 @@ def plan(argv: list[str], *, environ: dict[str, str] | None = None) -> Plan:
                 if moved:
                     rewrite["--restart"] = str(path)
         name = _str(raw, "case", "name") or ("custom" if toml_path else args.case)
+        if args.out is not None and not args.out.strip():
+            raise PlanError("--out is empty: give a folder name")
         out_text = args.out
         if out_text is None:
             out_text = default_out(command, name, _str(raw, "output", "dir"))
         out, moved = _resolved(out_text, "output folder", raw=_typed(argv, "--out"))
         if out.exists() and not out.is_dir():
-            raise PlanError(f"output folder {out_text!r} is a file, not a folder")
+            raise PlanError(
+                f"output folder {out_text!r} cannot be written: it is a file, not a folder"
+            )
         if moved:
             rewrite["--out"] = str(out)
         _ours_or_empty(out)
@@ -471,7 +475,9 @@ def plan(argv: list[str], *, environ: dict[str, str] | None = None) -> Plan:
         if out_arg is not None:
             out, moved = _resolved(out_arg, "output folder", raw=_typed(argv, "--out"))
             if out.exists() and not out.is_dir():
-                raise PlanError(f"output folder {out_arg!r} is a file, not a folder")
+                raise PlanError(
+                    f"output folder {out_arg!r} cannot be written: it is a file, not a folder"
+                )
             if moved:
                 rewrite["--out"] = str(out)
             if command != "demo":  # a demo writes result folders of its own below it
