@@ -18,7 +18,7 @@
 #
 # Run it with `python3 demos/api.py`, `mpirun -n 2 python3 demos/api.py` or
 # `./warpweft demo api`.  With the environment variable `CI` set it uses a 12 × 6 mesh and two
-# angles.
+# angles: so it ran for this page, when the site was built, and the output below is that run's.
 
 # %%
 import argparse
@@ -42,6 +42,19 @@ THETAS = (0.0, 45.0) if CI else (0.0, 15.0, 30.0, 45.0, 60.0)
 def say(*text) -> None:
     if comm.rank == 0:
         print(*text, flush=True)
+
+
+def show(*pictures: Path) -> None:
+    """Show pictures where this runs as a notebook (the documentation's build); as a script
+    it only writes them."""
+    try:
+        from IPython import get_ipython
+        from IPython.display import Image, display
+    except ImportError:
+        return
+    if comm.rank == 0 and get_ipython() is not None:
+        for picture in pictures:
+            display(Image(filename=str(picture)))
 
 
 # %% [markdown]
@@ -94,3 +107,4 @@ assert again.summary["max_slip"] == last.summary["max_slip"]
 if comm.rank == 0:  # plot shows this rank's cells: the whole plate in a serial run
     again.plot("slip", screenshot=out / "slip.png", cmap="viridis")
 say(f"results in {out}/ (theta{THETAS[-1]:g}/, slip.png)")
+show(out / "slip.png")

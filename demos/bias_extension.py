@@ -68,7 +68,8 @@
 # include the crimp), $\eta = 1.87$ MPa and μ = 0.3 as in `paper-slip`.
 #
 # Run it with `python3 demos/bias_extension.py` (or `mpirun -n 2 ...`); `CI=1` uses a coarse
-# mesh.  The same case from the command line: `./warpweft run bias-extension`.
+# mesh (so it ran for this page, when the site was built: the output and pictures below are
+# that run's).  The same case from the command line: `./warpweft run bias-extension`.
 
 # +
 import argparse
@@ -90,6 +91,19 @@ coarse = {"plate.nx": 16, "plate.ny": 8} if CI else {}
 def say(*text) -> None:
     if comm.rank == 0:
         print(*text, flush=True)
+
+
+def show(*pictures: Path) -> None:
+    """Show pictures where this runs as a notebook (the documentation's build); as a script
+    it only writes them."""
+    try:
+        from IPython import get_ipython
+        from IPython.display import Image, display
+    except ImportError:
+        return
+    if comm.rank == 0 and get_ipython() is not None:
+        for picture in pictures:
+            display(Image(filename=str(picture)))
 
 
 def run(cfg: config.Config, folder: Path) -> dict:
@@ -122,13 +136,14 @@ for s in s2["steps"][4::5]:
     )
 # -
 
-# The run writes its pictures into `ratio2/`; those of `./warpweft run bias-extension` on the
-# default 40 × 20 mesh are kept in `docs/forming/`:
-#
-# ![force](../docs/forming/force_displacement.png)
-# ![angle](../docs/forming/central_shear_angle.png)
-# ![maps](../docs/forming/shear_angle_maps.png)
-#
+# The run writes its pictures into `ratio2/`: the force against the displacement, the central
+# shear angle against the kinematic one, and the maps of the shear angle.  Here they are those
+# of the build's coarse 16 × 8 mesh (`CI`); the forming page of this site has those of
+# `./warpweft run bias-extension` on the default 40 × 20 mesh.
+
+pictures = ("force_displacement", "central_shear_angle", "shear_angle_maps")
+show(*(Path(args.out) / "ratio2" / f"{name}.png" for name in pictures))
+
 # The maps show the three zones of the test: the undeformed triangles at the clamps, the
 # half-sheared zones along the free edges and the central diamond.  On the default 40 × 20
 # mesh the central angle stays within 0.8° of the kinematic curve all the way to 43° (it is
@@ -163,7 +178,7 @@ for name, s, cfg in (("H/W = 2", s2, cfg2), ("H/W = 3", s3, cfg3)):
     d = forming.loaded_displacement(cfg)
     say(
         f"{name}: d = {d:g} mm, {len(s['steps'])} steps ({s['step_cuts']} cuts, "
-        f"{s['newton_iterations']} Newton iterations, {s['wall_time_s']:.0f} s): central "
+        f"{s['newton_iterations']} Newton iterations): central "
         f"{s['central_shear_angle_deg']:.2f} deg, kinematic {s['kinematic_shear_angle_deg']:.2f} "
         f"deg, F = {s['force_displacement'][-1][1]:.0f} N, {s['locked_cells']} locked cells"
     )

@@ -27,7 +27,9 @@
 # * the reaction $R_x$ of the pulled edge $\Gamma_1$.
 #
 # Run it with `python3 demos/eps_study.py`, `mpirun -n 2 python3 demos/eps_study.py` or
-# `./warpweft demo eps_study [--np 2]`.  With `CI` set it uses a 12 × 6 mesh and few values.
+# `./warpweft demo eps_study [--np 2]`.  With `CI` set it uses a 12 × 6 mesh and few values (so
+# it ran for this page, when the site was built: the output and the picture below are that
+# run's).
 # `--levels N` repeats the study on N meshes that halve h and draws every mesh's curves in one
 # picture; `--thetas` and `--epss` (comma-separated) choose the values, and `--rows JSON` draws
 # the rows of an earlier run's eps_study.json again instead of solving.  Beside the slip zone
@@ -70,6 +72,19 @@ if args.epss:
 def say(*text) -> None:
     if comm.rank == 0:
         print(*text, flush=True)
+
+
+def show(*pictures: Path) -> None:
+    """Show pictures where this runs as a notebook (the documentation's build); as a script
+    it only writes them."""
+    try:
+        from IPython import get_ipython
+        from IPython.display import Image, display
+    except ImportError:
+        return
+    if comm.rank == 0 and get_ipython() is not None:
+        for picture in pictures:
+            display(Image(filename=str(picture)))
 
 
 # -
@@ -132,6 +147,10 @@ for mesh in meshes:
             )
 say(f"results in {Path(args.out)}/ ({', '.join(written)})")
 # -
+
+# The picture (of the 12 × 6 mesh when `CI` is set, as for this page when the site was built):
+
+show(*(Path(args.out) / name for name in written if name.endswith(".png")))
 
 # ## Reading the plot
 #

@@ -16,7 +16,9 @@
 # which the layers start to slide.
 #
 # Run it with `python3 demos/eta_study.py`, `mpirun -n 2 python3 demos/eta_study.py` or
-# `./warpweft demo eta_study [--np 2]`.  With `CI` set it uses a 12 × 6 mesh and few values.
+# `./warpweft demo eta_study [--np 2]`.  With `CI` set it uses a 12 × 6 mesh and few values (so
+# it ran for this page, when the site was built: the output and the picture below are that
+# run's).
 # `--levels N` repeats the study on N meshes that halve h (34 × 19, 68 × 38, 136 × 76, …) and
 # draws every mesh's curves in one picture: how much of the answer is the mesh's.  `--thetas`
 # and `--etas` (comma-separated) choose the values.  `--adaptive SUMMARY ...` draws the last
@@ -84,6 +86,19 @@ if args.etas:
 def say(*text) -> None:
     if comm.rank == 0:
         print(*text, flush=True)
+
+
+def show(*pictures: Path) -> None:
+    """Show pictures where this runs as a notebook (the documentation's build); as a script
+    it only writes them."""
+    try:
+        from IPython import get_ipython
+        from IPython.display import Image, display
+    except ImportError:
+        return
+    if comm.rank == 0 and get_ipython() is not None:
+        for picture in pictures:
+            display(Image(filename=str(picture)))
 
 
 # -
@@ -176,6 +191,10 @@ for r in rows:
     )
 say(f"results in {Path(args.out)}/ ({', '.join(written)})")
 # -
+
+# The picture (of the 12 × 6 mesh when `CI` is set, as for this page when the site was built):
+
+show(*(Path(args.out) / name for name in written if name.endswith(".png")))
 
 # ## Reading the plot
 #

@@ -21,7 +21,8 @@
 #
 # Run it with `./warpweft demo paper_plate [--np 2]`, `python3 demos/paper_plate.py` or
 # `mpirun -n 2 python3 demos/paper_plate.py` in the image.  With the environment variable `CI`
-# set it uses a 12 × 6 mesh and θ = 45° only.
+# set it uses a 12 × 6 mesh and θ = 45° only: so it ran for this page, when the site was built,
+# and the output and pictures below are that run's (the gallery has the paper's 34 × 19 mesh).
 #
 # The modules used are first imported:
 
@@ -52,6 +53,19 @@ def say(*text) -> None:
     """Print on rank 0 only."""
     if comm.rank == 0:
         print(*text, flush=True)
+
+
+def show(*pictures: Path) -> None:
+    """Show pictures where this runs as a notebook (the documentation's build); as a script
+    it only writes them."""
+    try:
+        from IPython import get_ipython
+        from IPython.display import Image, display
+    except ImportError:
+        return
+    if comm.rank == 0 and get_ipython() is not None:
+        for picture in pictures:
+            display(Image(filename=str(picture)))
 
 
 # -
@@ -250,12 +264,27 @@ say(f"p from {p_min:.6g} to {p_max:.6g} MPa")
 
 # The package's driver builds the same forms (`solver.model.TwoLayerModel`) and solves them with
 # its default inner solver, primal–dual Newton: the same residual and tolerance, so the same
-# answer to the solver's tolerance, on the same mesh and dof layout.
+# answer to the solver's tolerance, on the same mesh.  Its unknowns are laid out otherwise (one
+# 4-component field, $(u^1_x, u^1_y, u^2_x, u^2_y)$ at each node, where the demo has a mixed
+# space of two vector fields), so each layer's displacement is compared in the vector space
+# `W` of the package's output.
 
 # +
 sim = simulation.run(cfg, comm=comm, plate=plate, quiet=True)
-diff = comm.allreduce(float(np.abs(sim.model.u.x.array - u.x.array).max()), op=MPI.MAX)
-scale = comm.allreduce(float(np.abs(u.x.array).max()), op=MPI.MAX)
+W = sim.model.W
+
+
+def in_W(field) -> np.ndarray:
+    """The values of ``field`` (one layer's displacement) interpolated into W."""
+    w = fem.Function(W)
+    w.interpolate(fem.Expression(field, W.element.interpolation_points()))
+    return w.x.array
+
+
+mine = np.concatenate([in_W(u1), in_W(u2)])
+theirs = np.concatenate([in_W(sim.model.u1), in_W(sim.model.u2)])
+diff = comm.allreduce(float(np.abs(theirs - mine).max()), op=MPI.MAX)
+scale = comm.allreduce(float(np.abs(mine).max()), op=MPI.MAX)
 s = sim.summary
 say(
     f"simulation.run: Rx = {s['reaction_right']['x']:.6f} N, slip area {s['slip_area_fraction']:.4%}"
@@ -310,6 +339,13 @@ for theta_deg, name, s in rows:
     )
 say(f"pictures and fields in {args.out}/")
 # -
+
+# The pictures of θ = 45° with $\eta = 1.87$ MPa: the two layers' deformed meshes over the
+# undeformed plate, with the sliding zones filled, and the contact pressure $p$ as a surface and
+# as contour lines.
+
+kinds = ("deformed", "pressure_surface", "pressure_contour")
+show(*(Path(args.out) / f"{kind}_theta45_slip.png" for kind in kinds))
 
 # ## What the pictures show
 #

@@ -14,6 +14,10 @@
 # two cores).  The closed forms of parts 4 and 5 are in `solver/reference.py`; the tests
 # `tests/test_postprocess.py`, `test_friction.py` and `test_reference.py` assert the
 # same properties on smaller meshes.
+#
+# Unlike the other demos, this one is not run when the documentation is built, so this page
+# shows its code without its output: it takes about two minutes, and several of its tables
+# time the solvers, which would change the page at every build.  Run it to see the tables.
 
 # +
 from __future__ import annotations

@@ -4,9 +4,20 @@ Build it with ``./warpweft docs [--out DIR]`` (or ``sphinx-build -W docs docs/_b
 the image: the API reference imports the package, and the package imports DOLFINx).
 
 The pages are the Markdown files of this folder; the demos are ``demos/*.py``, jupytext
-"light" scripts as DOLFINx writes its demos, copied into ``docs/demos/`` (generated, not
-committed) and read by myst-nb through jupytext.  They are not executed here: the tests run
-them (tests/test_demos.py), and their output depends on the mesh.
+scripts as DOLFINx writes its demos, copied into ``docs/demos/`` (generated, not committed),
+read by myst-nb through jupytext and executed at every build, so that each page shows the
+demo's printed output and pictures as today's code gives them:
+
+- with ``CI=1``, the demos' small meshes (12 × 6 for the plate), so that all of them take
+  about a minute and a half;
+- each in a working folder of its own, where its results go, in a scratch folder inside the
+  build's output folder (see :func:`demo_scratch`), removed at the end: never in the
+  checkout, which is read-only to a run;
+- deterministic: the lines of Newton's progress that tell the seconds a solve has taken
+  (printed every 2 s of a long solve, so more or fewer of them on a busier machine) are left
+  out of the pages (``docs/_ext``);
+- ``demos/verification.py`` is not executed: it takes about two minutes, and its tables time
+  the solvers, which differs from build to build (its page says so).
 
 MathJax is Debian's (libjs-mathjax, in docker/packages.txt), copied into the built site's
 ``_static/mathjax`` at the end of each build, so that the maths renders offline, from any
@@ -15,8 +26,10 @@ folder the site is copied to; no page loads anything from the network.
 
 from __future__ import annotations
 
+import os
 import shutil
 import sys
+import tempfile
 from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
@@ -68,7 +81,14 @@ extensions = [
 # .rst first: autosummary writes its generated pages with the first suffix, in reStructuredText
 source_suffix = {".rst": "restructuredtext", ".md": "myst-nb", ".py": "myst-nb"}
 nb_custom_formats = {".py": "warpweft_docs.read_demo"}
-nb_execution_mode = "off"  # the tests run the demos; see the module docstring
+# the demos, executed at every build (see the module docstring)
+nb_execution_mode = "force"
+nb_execution_in_temp = True  # each in a temporary working folder: its results go there
+nb_execution_timeout = 600  # seconds per cell
+nb_execution_show_tb = True  # a failing demo's traceback in the build's log
+nb_execution_excludepatterns = ["demos/verification.py"]  # timings in its tables, ~2 minutes
+nb_merge_streams = True  # a cell's printed lines in one block
+os.environ["CI"] = "1"  # the demos' small meshes, in the kernels that run them
 exclude_patterns = ["_build", "_ext", "conf.py", "**/__pycache__", "**/.ipynb_checkpoints"]
 root_doc = "index"
 
@@ -88,8 +108,10 @@ autodoc_preserve_defaults = True
 # MathJax 2 of Debian's libjs-mathjax, shipped with the site (see copy_mathjax); where it is not
 # installed, Sphinx's default (a CDN) is left, and the docs test says so
 MATHJAX = Path("/usr/share/javascript/mathjax")
-MATHJAX_PARTS = ("MathJax.js", "config/TeX-AMS_CHTML.js", "extensions", "jax/input/TeX", "jax/output/CommonHTML",
-                 "jax/element", "fonts/HTML-CSS/TeX/woff")
+MATHJAX_PARTS = (
+    "MathJax.js", "config/TeX-AMS_CHTML.js", "extensions", "jax/input/TeX",
+    "jax/output/CommonHTML", "jax/element", "fonts/HTML-CSS/TeX/woff",
+)  # fmt: skip
 if (MATHJAX / "MathJax.js").is_file():
     mathjax_path = "mathjax/MathJax.js?config=TeX-AMS_CHTML"  # relative: _static/mathjax/
     mathjax2_config = {
@@ -116,8 +138,39 @@ def copy_mathjax(app, exception) -> None:
             shutil.copy2(source, target / part)
 
 
+def demo_scratch(app) -> None:
+    """A scratch folder inside the build's output folder (warpweft's temporary one, which a
+    run may write: the checkout is read-only to it, and in the container /tmp would not reach
+    the host), removed at the end: the working folders of the executed demos (myst-nb makes each
+    with ``tempfile``), where their results go, and myst-nb's output folder (the executed
+    notebooks, their pictures until Sphinx copies them into ``_images``), which would otherwise
+    be ``OUT/../jupyter_execute``: beside warpweft's temporary folder, listed by no manifest."""
+    scratch = Path(app.outdir) / ".demo-runs"
+    scratch.mkdir(parents=True, exist_ok=True)
+    SCRATCH[:] = [scratch, tempfile.tempdir]
+    tempfile.tempdir = str(scratch)
+    # the kernels' IPython and Jupyter folders there too: the same fresh profile each build, and
+    # no warning where the home folder is not writable (the container's)
+    for name, sub in (("IPYTHONDIR", "ipython"), ("JUPYTER_RUNTIME_DIR", "jupyter")):
+        os.environ[name] = str(scratch / sub)
+    output = scratch / "jupyter_execute"
+    app.env.mystnb_config = app.env.mystnb_config.copy(output_folder=str(output))
+
+
+SCRATCH: list = []
+
+
+def remove_demo_scratch(app, exception) -> None:
+    if SCRATCH:
+        scratch, tempfile.tempdir = SCRATCH
+        shutil.rmtree(scratch, ignore_errors=True)
+        SCRATCH.clear()
+
+
 def setup(app):
+    app.connect("builder-inited", demo_scratch, priority=900)  # after myst-nb's own
     app.connect("build-finished", copy_mathjax)
+    app.connect("build-finished", remove_demo_scratch, priority=900)
 
 
 html_theme = "furo"

@@ -30,7 +30,7 @@ MAX_WORDS = 2500
 def site(tmp_path_factory) -> Path:
     """``warpweft docs --out DIR``, outside the checkout."""
     out = tmp_path_factory.mktemp("site") / "html"
-    done = cli("docs", "--out", str(out), timeout=300)
+    done = cli("docs", "--out", str(out), timeout=900)  # the demos run: about 2.5 minutes
     assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-3000:]
     assert f"documentation in {out}" in done.stdout
     return out
@@ -52,6 +52,38 @@ def test_site_has_every_page_demo_and_module(site: Path) -> None:
     for picture in pictures:
         assert (ROOT / "docs" / picture).is_file(), picture
         assert (site / "_images" / Path(picture).name).is_file(), picture
+
+
+NOT_EXECUTED = {"verification"}  # conf.py's nb_execution_excludepatterns
+
+
+def test_demos_show_their_results(site: Path) -> None:
+    """The demos ran when the site was built: each page shows its printed output (without the
+    timed progress lines), paper_plate its pictures; the one that did not run says why; the
+    build's scratch is gone, and the site folder holds only what its manifest lists."""
+    from solver import ownership
+
+    conf = (ROOT / "docs" / "conf.py").read_text()
+    excluded = re.search(r"^nb_execution_excludepatterns = \[(.*?)\]", conf, re.M).group(1)
+    assert set(re.findall(r'"demos/(\w+)\.py"', excluded)) == NOT_EXECUTED
+    for demo in (ROOT / "demos").glob("[!_]*.py"):
+        text = (site / "demos" / f"{demo.stem}.html").read_text()
+        if demo.stem in NOT_EXECUTED:
+            assert "cell_output" not in text, demo.name
+            prose = " ".join(html.unescape(re.sub(r"<[^>]+>", " ", text)).split())
+            assert "not run when the documentation is built" in prose, demo.name
+            continue
+        assert "cell_output" in text, demo.name
+        assert "Traceback" not in text, demo.name
+        assert not re.search(r"newton +\d+: \|F\| = .*, \d+ s$", html.unescape(text), re.M)
+    paper = (site / "demos" / "paper_plate.html").read_text()
+    assert "pictures and fields in results/demos/paper_plate/" in paper
+    images = re.findall(r'<img [^>]*src="\.\./_images/([^"]+\.png)"', paper)
+    assert len(images) >= 3  # the deformed layers, the pressure as a surface and as contours
+    for image in images:
+        assert (site / "_images" / image).stat().st_size > 10_000, image
+    assert not (site / ".demo-runs").exists() and not (site.parent / "jupyter_execute").exists()
+    assert not ownership.foreign_entries(site, ownership.read_manifest(site))
 
 
 def test_cli_reference_is_the_parsers_help(site: Path) -> None:

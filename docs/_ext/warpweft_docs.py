@@ -10,6 +10,9 @@
   Unicode sub- and superscripts, for the browser's ``<title>``, where MathJax cannot render.
 - Docstrings are plain text with mathematical notation (``|ū| ≥ ε``): a bar is escaped before
   reStructuredText reads it, so that it is not taken for a substitution reference.
+- :func:`drop_timed_lines`: the demos' printed output without the lines of Newton's progress
+  that tell the seconds a solve took (solver.nonlinear.progress_monitor prints one every 2 s
+  of a long solve), so that a build gives the same pages each time.
 """
 
 from __future__ import annotations
@@ -155,8 +158,8 @@ _GREEK = {
 
 def _plain_math(tex: str) -> str:
     text = re.sub(r"\\([A-Za-z]+)", lambda m: _GREEK.get(m.group(1), m.group(1)), tex)
-    text = re.sub(r"_\{([^}]*)\}|_(\w)", lambda m: (m.group(1) or m.group(2)).translate(_SUB), text)
-    text = re.sub(r"\^\{([^}]*)\}|\^(\w)", lambda m: (m.group(1) or m.group(2)).translate(_SUP), text)
+    text = re.sub(r"_\{([^}]*)\}|_(\w)", lambda m: (m[1] or m[2]).translate(_SUB), text)
+    text = re.sub(r"\^\{([^}]*)\}|\^(\w)", lambda m: (m[1] or m[2]).translate(_SUP), text)
     return text.replace("{", "").replace("}", "").replace(" ", "")
 
 
@@ -168,6 +171,29 @@ def plain_title(title: str) -> str:
 def plain_page_title(app, pagename, templatename, context, doctree) -> None:
     if context.get("title"):
         context["title"] = plain_title(context["title"])
+
+
+# "  newton  43: |F| = 1.596e-01 (atol 2.1e-02), |du| = 2.02e-01, krylov 1, ..., 2 s"
+TIMED = re.compile(r"^ +newton +\d+: \|F\| = .*, \d+ s$")
+
+
+def drop_timed_lines(app, doctree) -> None:
+    """Remove the timed progress lines from the demos' printed output (myst-nb's literal
+    blocks of class ``output``), and a block that held nothing else."""
+    for block in list(doctree.findall(nodes.literal_block)):
+        if "output" not in block["classes"]:
+            continue
+        lines = block.astext().split("\n")
+        kept = [line for line in lines if not TIMED.match(line)]
+        if len(kept) == len(lines):
+            continue
+        if not "".join(kept).strip():
+            block.parent.remove(block)
+            continue
+        text = "\n".join(kept)
+        block.rawsource = text
+        block.children = []
+        block += nodes.Text(text)
 
 
 _BAR = re.compile(r"(?<!\\)\|")
@@ -184,4 +210,5 @@ def setup(app):
     app.add_directive("warpweft-schema", WarpweftSchema)
     app.connect("html-page-context", plain_page_title)
     app.connect("autodoc-process-docstring", escape_bars)
+    app.connect("doctree-read", drop_timed_lines)
     return {"parallel_read_safe": True, "parallel_write_safe": True}
