@@ -17,7 +17,9 @@ static and stepped runs), :mod:`solver.transfer` (a solution carried to another 
 :mod:`solver.studies` (η and ε sweeps, the gallery), :mod:`solver.convergence` (mesh
 refinement studies, Richardson extrapolation), :mod:`solver.adaptivity` (the error indicator,
 Dörfler marking, adaptive refinement), :mod:`solver.forming` (finite strains, load
-steps), :mod:`solver.draping` (the blank formed in space over a punch), :mod:`solver.fishnet`
+steps), :mod:`solver.draping` (the blank formed in space over a punch),
+:mod:`solver.draping_newton` (a draping step by pseudo-transient continuation),
+:mod:`solver.fishnet`
 (the pin-jointed net, the kinematic check), :mod:`solver.postprocess` (the figures of merit of
 summary.json, the fields), :mod:`solver.results` (the result folder, written atomically),
 :mod:`solver.ownership` (what warpweft wrote in a folder: its manifest),
