@@ -143,11 +143,18 @@ def run(
     quiet: bool = True,
     petsc_options: dict[str, Any] | None = None,
     restart: str | Path | None = None,
+    body_forces: Any = None,
+    friction_law: Any = None,
     **overrides: Any,
 ) -> Result:
     """Solve a shipped case (``"paper"``, ``"paper-slip"``, ``"bias-extension"``), a TOML file
     or a :class:`config.Config`, with ``overrides`` applied; the progress lines only if
-    ``quiet=False``.  ``restart``: a folder whose forming checkpoint to continue from."""
+    ``quiet=False``.  ``restart``: a folder whose forming checkpoint to continue from.
+
+    User terms: ``body_forces`` (per layer, a UFL vector or ``None``, as
+    :class:`solver.model.TwoLayerModel` takes them) and ``friction_law`` (an instance of a
+    subclass of :class:`solver.friction.RegularisedFriction` whose UFL replaces eq. 21; it is
+    solved by Newton on its own derivative, see ``demos/custom_law.py``)."""
     from petsc4py import PETSc
 
     from . import plan, simulation
@@ -164,7 +171,13 @@ def run(
     before = db.getAll()
     try:
         sim = simulation.run(
-            cfg, comm=comm, petsc_options=petsc_options, quiet=quiet, restart=restart
+            cfg,
+            comm=comm,
+            petsc_options=petsc_options,
+            quiet=quiet,
+            restart=restart,
+            body_forces=body_forces,
+            model_options={"friction_law": friction_law} if friction_law is not None else None,
         )
     except PETSc.Error as err:
         if not given or _interrupted(err):

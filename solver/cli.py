@@ -729,10 +729,15 @@ def cmd_run(args: argparse.Namespace, extra: list[str]) -> int:
         sim.summary["output_s"] = time.perf_counter() - t_output  # the fields; summary.json aside
         out.write_json(results.SUMMARY_FILE, sim.summary)
         if not args.no_figures and simulation.kind(cfg) == "static" and _can_plot():
-            # one picture of the layers' slip and pressure beside the summary
-            figures.render_run_summary(
-                sim.model, out.tmp / figures.RUN_SUMMARY_FIGURE, case=cfg.name
-            )
+            # one picture of the layers' slip and pressure beside the summary; a picture that
+            # cannot be drawn never costs the result
+            try:
+                figures.render_run_summary(
+                    sim.model, out.tmp / figures.RUN_SUMMARY_FIGURE, case=cfg.name
+                )
+            except Exception as err:
+                if comm.rank == 0:
+                    sys.stderr.write(f"warpweft: warning: no {figures.RUN_SUMMARY_FIGURE}: {err}\n")
         out.commit()
     except config.InputError as err:  # the folder changed under the run (see OutputDir)
         return _fail(str(err), EXIT_INPUT) if comm.rank == 0 else EXIT_INPUT

@@ -221,7 +221,7 @@ class Probes:
         dp = slip_return(m.slip_trial, prm.eps)  # the irreversible slip of the step
         # sliding during the step: the friction law's test (it adds irreversible slip)
         self.sliding = fem.form(m.friction_law.step_sliding(m) * m.dx)
-        self.dissipation = fem.form(prm.mu * m.p * ufl.sqrt(ufl.dot(dp, dp)) * m.dx)
+        self.dissipation = fem.form(m.friction_law.bound(m, m.p) * ufl.sqrt(ufl.dot(dp, dp)) * m.dx)
         self.elastic = fem.form(m.elastic)
         self.gamma = fem.Function(m.Q, name="shear_angle")
         self.locked = fem.Function(m.Q, name="locked")

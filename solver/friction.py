@@ -176,21 +176,35 @@ class RegularisedFriction:
         """The argument of ρ_ε."""
         return model.slip
 
+    def coefficient(self, model: TwoLayerModel, p) -> ufl.core.expr.Expr:
+        """μ, the friction coefficient at the pressure ``p`` (a law of one's own may make it
+        depend on p: ``demos/custom_law.py``)."""
+        return model.params.mu
+
+    def bound(self, model: TwoLayerModel, p=None) -> ufl.core.expr.Expr:
+        """μ p, the Coulomb bound of the friction force, at the friction's pressure (or ``p``).
+        Every use of the bound goes through here."""
+        p = model.p_friction if p is None else p
+        return self.coefficient(model, p) * p
+
     def energy(self, model: TwoLayerModel) -> ufl.Form:
         """The friction part of the energy."""
-        prm = model.params
-        return prm.mu * model.p_friction * rho_eps(self.slip(model), prm.eps) * model.dx_friction
+        return self.bound(model) * rho_eps(self.slip(model), model.params.eps) * model.dx_friction
 
     def residual(self, model: TwoLayerModel, v_bar, tests) -> ufl.core.expr.Expr:
         """The friction integrand of a residual that derives from no energy (coupled p)."""
-        prm = model.params
-        gradient = rho_eps_gradient(self.slip(model), prm.eps)
-        return prm.mu * model.p_friction * ufl.dot(gradient, v_bar)
+        gradient = rho_eps_gradient(self.slip(model), model.params.eps)
+        return self.bound(model) * ufl.dot(gradient, v_bar)
 
     def traction(self, model: TwoLayerModel) -> ufl.core.expr.Expr:
         """σ_T, the friction force per unit area on layer 1: −μ p ∂ρ_ε(ū)."""
-        prm = model.params
-        return -prm.mu * model.p_friction * rho_eps_gradient(model.slip, prm.eps)
+        return -self.bound(model) * rho_eps_gradient(model.slip, model.params.eps)
+
+    def dissipation(self, model: TwoLayerModel, slip=None) -> ufl.Form:
+        """μ p |ū| over the friction's quadrature, with the pressure field p (summary.json's
+        ``friction_dissipation``); ``slip`` (default ū) for a load step's increment."""
+        slip = model.slip if slip is None else slip
+        return self.bound(model, model.p) * ufl.sqrt(ufl.dot(slip, slip)) * model.dx_friction
 
     def sliding(self, model: TwoLayerModel) -> ufl.core.expr.Expr:
         """1 where the layers slide, 0 where they stick: |ū| ≥ ε (§5.1)."""
@@ -265,14 +279,12 @@ class ExactFriction(RegularisedFriction):
 
     def energy(self, model: TwoLayerModel) -> ufl.Form:
         """μ p |ū|: the dissipation of exact friction (the residual does not derive from it)."""
-        prm = model.params
         slip = model.slip
-        return prm.mu * model.p_friction * ufl.sqrt(ufl.dot(slip, slip)) * model.dx_friction
+        return self.bound(model) * ufl.sqrt(ufl.dot(slip, slip)) * model.dx_friction
 
     def residual(self, model: TwoLayerModel, v_bar, tests) -> ufl.core.expr.Expr:
-        prm = model.params
         r = self.augmentation
-        projected = disc_projection(self.lam + r * model.slip, prm.mu * model.p_friction)
+        projected = disc_projection(self.lam + r * model.slip, self.bound(model))
         return ufl.dot(self.lam, v_bar) + ufl.dot(self.lam - projected, tests[2])
 
     def traction(self, model: TwoLayerModel) -> ufl.core.expr.Expr:
@@ -281,9 +293,8 @@ class ExactFriction(RegularisedFriction):
 
     def sliding(self, model: TwoLayerModel) -> ufl.core.expr.Expr:
         """The active set |λ + r ū| > μp of the semismooth Newton method."""
-        prm = model.params
         x = self.lam + self.augmentation * model.slip
-        return ufl.conditional(ufl.gt(ufl.dot(x, x), (prm.mu * model.p_friction) ** 2), 1.0, 0.0)
+        return ufl.conditional(ufl.gt(ufl.dot(x, x), self.bound(model) ** 2), 1.0, 0.0)
 
     def dirichlet(self, model: TwoLayerModel, loading: Loading) -> list[fem.DirichletBC]:
         """λ_j = 0 where both layers' component j is prescribed: there ū_j is given, and the

@@ -281,7 +281,7 @@ def substitution_jacobian(model: TwoLayerModel) -> fem.Form:
     elastic = _elastic_hessian(model, v, du)
     prm = model.params
     lagged = lagged_friction_operator(dd1 - dd2, dv1 - dv2, model.slip, prm.eps)
-    friction = prm.mu * model.p_friction * lagged * model.dx_friction
+    friction = model.friction_law.bound(model) * lagged * model.dx_friction
     return fem.form(elastic + friction)
 
 
@@ -333,7 +333,7 @@ def primal_dual(model: TwoLayerModel) -> PrimalDual:
     L = fem.functionspace(model.mesh, qe)
     lam = fem.Function(L, name="lambda")
     u_prev = fem.Function(model.V)
-    mu_p, eps = prm.mu * model.p_friction, prm.eps
+    mu_p, eps = model.friction_law.bound(model), prm.eps
     slip, prev = model.slip, model.split(u_prev)[0] - model.split(u_prev)[1]
     slides = lambda x: ufl.gt(ufl.dot(x, x), eps**2)  # noqa: E731
     # λ linearised at the previous iterate; at the first iterate λ = μ p ∂ρ_ε(ū) (Newton)

@@ -117,10 +117,7 @@ def summarise(model: TwoLayerModel) -> dict[str, Any]:
         },
         "coulomb": coulomb(model),
         "elastic_energy": _sum(comm, fem.form(model.elastic)),
-        "friction_dissipation": _sum(
-            comm,
-            fem.form(prm.mu * model.p * ufl.sqrt(ufl.dot(slip, slip)) * model.dx_friction),
-        ),
+        "friction_dissipation": _sum(comm, fem.form(model.friction_law.dissipation(model))),
         "area": area,
     }
     return summary
@@ -165,7 +162,7 @@ def recovered_bound(model: TwoLayerModel) -> fem.Function:
     """(μp)*: the Coulomb bound μ p averaged onto the vertices by the same lumped L² projection
     as :func:`recovered_traction` (over the friction's quadrature, with the pressure the friction
     term uses), in both components of the vector P1 space W."""
-    bound = model.params.mu * model.p_friction
+    bound = model.friction_law.bound(model)
     return _lumped_projection(model, ufl.as_vector([bound, bound]), "mu p recovered [MPa]")
 
 
@@ -282,7 +279,7 @@ def coulomb(model: TwoLayerModel) -> dict[str, float]:
     slip = model.slip
     p_u = fem.Function(model.P)
     model.update_pressure(p_u)
-    bound = prm.mu * p_u
+    bound = model.friction_law.bound(model, p_u)
     size = ufl.sqrt(ufl.dot(sigma, sigma))
     ratio = ufl.conditional(ufl.gt(bound, 0.0), size / ufl.max_value(bound, 1e-300), 0.0)
     sliding = model.sliding()

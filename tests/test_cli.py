@@ -461,13 +461,15 @@ def test_run_writes_a_summary_picture_unless_told_not_to(tmp_path: Path) -> None
     --no-figures writes none; the summary is the same either way."""
     from solver import figures
 
-    with_fig, without = tmp_path / "a", tmp_path / "b"
-    for out, extra in ((with_fig, ()), (without, ("--no-figures",))):
+    with_fig, without, exact = tmp_path / "a", tmp_path / "b", tmp_path / "c"
+    runs = ((with_fig, ()), (without, ("--no-figures",)), (exact, ("--friction", "exact")))
+    for out, extra in runs:
         done = cli("run", "paper-slip", "--nx", "8", "--ny", "4", "--quiet", "--out", str(out),
                    *extra)  # fmt: skip
         assert done.returncode == 0, done.stderr
     png = with_fig / figures.RUN_SUMMARY_FIGURE
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 10_000
     assert not (without / figures.RUN_SUMMARY_FIGURE).exists()
+    assert (exact / figures.RUN_SUMMARY_FIGURE).is_file()  # a nodal pressure (the vertex rule)
     a, b = (json.loads((o / "summary.json").read_text()) for o in (with_fig, without))
     assert a["reaction_right"] == b["reaction_right"] and a["max_slip"] == b["max_slip"]

@@ -215,3 +215,30 @@ def test_a_users_law_gets_its_own_derivative_not_eq_21s() -> None:
     with pytest.raises(InputError, match="not that of the friction law _HalvedFriction"):
         simulation.run(explicit, model_options={"friction_law": _HalvedFriction(
             friction.GaussQuadrature())}, quiet=True)  # fmt: skip
+
+
+@pytest.mark.serial_only
+def test_the_custom_law_demo_runs_serially_and_on_two_ranks() -> None:
+    """demos/custom_law.py: its law with mu1 = 0 is the shipped one (it asserts so), mu1 > 0
+    slides on less of the plate; 1 and 2 ranks print the same table."""
+    import os
+    import subprocess
+    import sys
+
+    from conftest import ROOT
+
+    outputs = []
+    for ranks in (1, 2):
+        cmd = [sys.executable, str(ROOT / "demos" / "custom_law.py")]
+        if ranks > 1:
+            cmd = ["mpirun", "-n", str(ranks), *cmd]
+        env = {**os.environ, "CI": "1", "PYTHONPATH": str(ROOT)}
+        done = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=900, cwd=ROOT)
+        assert done.returncode == 0, done.stderr[-3000:]
+        outputs.append(done.stdout)
+    tables = [
+        [line for line in out.splitlines() if line[:11].strip()[:1].isdigit()] for out in outputs
+    ]
+    assert len(tables[0]) == 3 and tables[0] == tables[1]
+    areas = [float(row.split()[1].rstrip("%")) for row in tables[0]]
+    assert areas[0] > areas[1] >= areas[2]

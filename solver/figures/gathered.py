@@ -79,7 +79,15 @@ def gather(model) -> Gathered | None:
     k = W.dofmap.dof_layout.num_dofs
     local_cells = topology.reshape(-1, k + 1)[:, 1:]
     n_cells = model.mesh.topology.index_map(2).size_local
-    cell_dofs = Q.dofmap.list[:n_cells, 0]
+    if Q.ufl_element().embedded_superdegree != 0:  # a nodal p (the vertex rule): per cell
+        from dolfinx import fem
+
+        cell_p = fem.Function(fem.functionspace(model.mesh, ("DG", 0)))
+        cell_p.interpolate(model.p)  # its value at the cell's centre
+    else:
+        cell_p = model.p
+    cell_dofs = cell_p.function_space.dofmap.list[:n_cells, 0]
+    phi_dofs = phi.function_space.dofmap.list[:n_cells, 0]
     mine = (
         gid[:n_owned],
         x[:n_owned, :2],
@@ -87,8 +95,8 @@ def gather(model) -> Gathered | None:
         u2.x.array.reshape(-1, 2)[:n_owned],
         sliding.x.array.reshape(-1, 2)[:n_owned, 0],
         gid[local_cells],
-        model.p.x.array[cell_dofs],
-        phi.x.array[cell_dofs],
+        cell_p.x.array[cell_dofs],
+        phi.x.array[phi_dofs],
     )
     slip_area = slip_area_fraction(model)  # collective: before rank 0 goes its own way
     parts = comm.gather(mine, root=0)
