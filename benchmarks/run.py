@@ -9,7 +9,10 @@ each rank is that run's):
 - ``substitution``: paper-slip with the paper's successive substitution (eq. 25), serially, on
   the meshes where it is still practical (SUBSTITUTION_MESHES);
 - ``floor-it``, ``paper-it``, ``slip-it``: the same with ``solver.linear = "iterative"`` (CG +
-  GAMG on the blocked layout, solver/linear.py).
+  GAMG on the blocked layout, solver/linear.py);
+- ``paper-default``, ``slip-default``: the cases with no solver setting at all, as ``warpweft
+  run paper`` runs them (``solver.linear`` and ``solver.grid_sequence`` "auto", which choose
+  by size); the runs above pin their path (direct, no nested iteration unless ``-gs``).
 
 ``slip-gs``, ``paper-gs`` and their ``-it`` twins solve with nested iteration from about the
 paper's 34 × 19 mesh (solver/sequencing.py); their ``solve_s`` counts the coarse solves.
@@ -52,18 +55,26 @@ QUICK_MESHES = [(34, 19), (68, 38)]
 SUBSTITUTION_MESHES = [(34, 19), (68, 38), (136, 76)]
 QUICK_SUBSTITUTION = [(34, 19)]
 SIZE_MESH = (1360, 760)  # 4.1M unknowns: one linear solve, serially, for the memory target
+# the paths, pinned: the direct solver from a cold start (the case's defaults are "auto", which
+# chooses among these by size, solver/sequencing.py)
+PINNED = {"solver.linear": "direct", "solver.grid_sequence": 0}
 RUNS = {  # name: (case, overrides)
-    "floor": ("paper-slip", {"contact.mu": 0.0}),
-    "paper": ("paper", {}),
-    "slip": ("paper-slip", {}),
-    "substitution": ("paper-slip", {"solver.inner": "substitution"}),
+    "floor": ("paper-slip", {"contact.mu": 0.0, **PINNED}),
+    "paper": ("paper", PINNED),
+    "slip": ("paper-slip", PINNED),
+    "substitution": ("paper-slip", {"solver.inner": "substitution", **PINNED}),
 }
 # slip-gs, paper-gs: paper-slip and paper with nested iteration from the paper's 34 x 19 mesh
 # (solver/sequencing.py)
-RUNS["slip-gs"] = ("paper-slip", {})
-RUNS["paper-gs"] = ("paper", {})
+RUNS["slip-gs"] = ("paper-slip", {"solver.linear": "direct"})
+RUNS["paper-gs"] = ("paper", {"solver.linear": "direct"})
 ITERATIVE = {"solver.linear": "iterative"}  # CG + GAMG on the blocked layout (solver/linear.py)
 RUNS.update({f"{name}-it": (RUNS[name][0], {**RUNS[name][1], **ITERATIVE}) for name in list(RUNS)})
+# the defaults, no solver flags at all: what `warpweft run paper` and `warpweft run paper-slip`
+# do (solver.linear = solver.grid_sequence = "auto"; issue #30)
+RUNS["paper-default"] = ("paper", {})
+RUNS["slip-default"] = ("paper-slip", {})
+DEFAULT_RUNS = ("paper-default", "slip-default")
 # what --substitution runs on its meshes: eq. (25), and Newton cold and nested
 SUBSTITUTION_RUNS = ("substitution", "slip", "slip-gs")
 DIRECT_RUNS = ("floor", "paper", "slip")
@@ -76,6 +87,8 @@ COST = {
     "slip": 20.0,
     "slip-gs": 8.0,
     "substitution": 400.0,
+    "paper-default": 1.3,
+    "slip-default": 8.0,
 }
 PER_RANK_EVENTS = (
     "SNESSolve",
@@ -177,7 +190,7 @@ def child(spec: dict[str, Any]) -> dict[str, Any]:
         "ny": spec["ny"],
         "ranks": comm.size,
         "converged": converged,
-        "linear": RUNS[spec["run"]][1].get("solver.linear", "direct"),
+        "linear": RUNS[spec["run"]][1].get("solver.linear", "auto"),
         "factorisation_s": factor,
         "linear_solve_s": linear,
         "factorisations": {
@@ -297,6 +310,29 @@ def targets(results: list[dict[str, Any]]) -> dict[str, Any]:
             for run in sorted({r["run"] for r in ok} - {base, "substitution"})
             if (vals := ratio(run, base))
         }
+    # the defaults (issue #30): against one linear solve, and below 1e5 unknowns against the
+    # faster of the two paths they choose between (direct from a cold start, iterative nested)
+    for run, paths in (
+        ("paper-default", ("paper", "paper-gs-it")),
+        ("slip-default", ("slip", "slip-gs-it")),
+    ):
+        if vals := ratio(run, "floor"):
+            out[f"{run}_over_floor"] = vals
+        for (name, nx, ny, k), r in by.items():
+            if name != run or k != 1:
+                continue
+            times = {p: by[(p, nx, ny, 1)]["solve_s"] for p in paths if (p, nx, ny, 1) in by}
+            if times:
+                best = min(times, key=times.get)
+                out.setdefault(f"{run}_over_faster_path", {})[f"{nx}x{ny}"] = {
+                    "ratio": r["solve_s"] / times[best],
+                    "faster": best,
+                    "dofs": r["dofs"],
+                    "chose": {
+                        "linear": r.get("linear_solver", {}).get("kind"),
+                        "grid_sequence": (r.get("grid_sequence") or {}).get("used"),
+                    },
+                }
     out["serial_over_2_ranks"] = {}
     for (run, nx, ny, k), r in by.items():
         if k == 1 and (run, nx, ny, 2) in by:
@@ -358,6 +394,8 @@ def plot(results: list[dict[str, Any]], path: Path) -> None:
         "slip-gs": "r:",
         "paper-gs-it": "c--",
         "slip-gs-it": "m--",
+        "paper-default": "y-",
+        "slip-default": "g--",
     }
     for run, style in styles.items():
         for ranks, marker in ((1, "o"), (2, "s")):
@@ -427,6 +465,8 @@ def check_args(args: argparse.Namespace) -> str | None:
     checked before anything is written."""
     if not (math.isfinite(args.timeout) and args.timeout > 0):
         return f"--timeout {args.timeout:g}: must be a finite number of seconds > 0"
+    if args.repeat < 1:
+        return f"--repeat {args.repeat}: must be an integer >= 1"
     if args.budget is not None and not (math.isfinite(args.budget) and args.budget > 0):
         return f"--budget {args.budget:g}: must be a finite number of seconds > 0"
     if args.runs is not None:
@@ -534,6 +574,12 @@ def main(argv: list[str] | None = None) -> int:
         default="both",
         help="the runs with the direct solver, the iterative one (the -it runs), or both",
     )
+    ap.add_argument(
+        "--repeat",
+        type=int,
+        default=1,
+        help="run each N times and keep the fastest (the others' solve_s in repeats_solve_s)",
+    )
     ap.add_argument("--meshes", help="only these meshes, e.g. 34x19,136x76")
     ap.add_argument("--runs", help=f"only these runs, e.g. slip,slip-it (of {', '.join(RUNS)})")
     ap.add_argument("--ranks", default="1,2", help="the rank counts (default 1,2)")
@@ -566,6 +612,7 @@ def main(argv: list[str] | None = None) -> int:
         return _input_error(f"--out {str(out)!r} is a file, not a folder")
     out.mkdir(parents=True, exist_ok=True)
     data: dict[str, Any] = {
+        "command": " ".join(["benchmarks/run.py", *(sys.argv[1:] if argv is None else argv)]),
         "quick": args.quick,
         "started": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
         "machine": {
@@ -590,6 +637,14 @@ def main(argv: list[str] | None = None) -> int:
             print(f"bench: {where}: skipped", flush=True)
             continue
         record = run_child(spec, ranks, args.timeout)
+        tries = [record]
+        for _ in range(args.repeat - 1):  # the fastest of N: the machine is shared
+            tries.append(run_child(spec, ranks, args.timeout))
+        good = [r for r in tries if "error" not in r and "solve_s" in r]
+        if good:
+            record = min(good, key=lambda r: r["solve_s"])
+        if args.repeat > 1:
+            record["repeats_solve_s"] = [r.get("solve_s") for r in tries]
         record["size"] = spec.get("size", False)
         data["results"].append(record)
         data["targets"] = targets(data["results"])

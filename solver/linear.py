@@ -7,8 +7,9 @@
   both layers as the near-nullspace and Chebyshev/point-block-Jacobi smoothing,
   Eisenstat–Walker forcing (an inexact Newton step) and the multigrid interpolation kept
   across Newton and outer steps;
-- ``"auto"`` (the default): iterative from :data:`AUTO_CROSSOVER` unknowns on, direct below;
-  and direct at any size (within memory) where nested iteration's coarsest solve finds that
+- ``"auto"`` (the default): iterative from :data:`AUTO_CROSSOVER` unknowns on, direct below
+  (in a nested iteration that slides, iterative from :data:`NESTED_CROSSOVER`); and direct at
+  any size (within memory) where nested iteration's coarsest solve finds that
   the layers stick everywhere (:func:`solver.sequencing.plan`): a Jacobian that hardly changes
   between Newton steps is one factorisation, where CG + GAMG needs many iterations on the
   stiff stick term (benchmarks/defaults.json).
@@ -37,6 +38,11 @@ from petsc4py import PETSc
 # stick/slip case at 136 x 76 (42k) is as fast either way, at 272 x 152 (167k) iterative is
 # 1.3x faster, benchmarks/growth7.json)
 AUTO_CROSSOVER = 100_000
+# ... and from which it takes it on each mesh of a nested iteration whose coarsest solve slides
+# (solver/sequencing.py): started near the answer, the stick/slip Newton steps are cheap with
+# the multigrid setup kept, where each costs a factorisation on the direct path (paper-slip at
+# 136 x 76, 42k unknowns: nested iterative 4.6 s, cold direct 5.5 s; benchmarks/defaults.json)
+NESTED_CROSSOVER = 20_000
 
 # primal-dual Newton keeps the multigrid setup of an earlier Jacobian while CG needs at most
 # this many iterations with it (-1: a new setup, on the kept interpolation, at every Jacobian;

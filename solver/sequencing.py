@@ -15,7 +15,8 @@ COARSE_ATOL_FACTOR).
 whether the layers stick everywhere; with ``solver.linear = "auto"`` the rest is then solved
 with the direct solver, and with ``"auto"`` here from a cold start: where nothing slides the
 cold Newton takes one step per outer step, and the finer coarse solves would only add their
-cost (benchmarks/defaults.json).
+cost.  Where it slides, ``"auto"`` takes the iterative solver on the meshes from
+linear.NESTED_CROSSOVER unknowns (benchmarks/defaults.json).
 
 Static runs on a generated mesh only: a forming or draping run steps in load instead, and a
 user's .msh cannot be coarsened ("auto" is 0 there).
@@ -30,7 +31,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from .config import Config, InputError
-from .linear import AUTO_CROSSOVER
+from .linear import NESTED_CROSSOVER
 from .transfer import carry_state
 
 MIN_CELLS = 2  # the coarsest mesh keeps at least this many cells along each side
@@ -40,10 +41,11 @@ MIN_CELLS = 2  # the coarsest mesh keeps at least this many cells along each sid
 COARSE_OUTER_TOL = 1e-3
 COARSE_ATOL_FACTOR = 1e-4
 # "auto" applies nested iteration from this many unknowns of the case's mesh: the cold direct
-# stick/slip solve and the nested one cost the same at 136 x 76 (42k unknowns, 10.0 s and 9.9 s),
-# the nested iterative one is 1.3x faster than the nested direct one at 272 x 152 (167k),
-# benchmarks/growth7.json; the crossover of solver.linear = "auto" (linear.AUTO_CROSSOVER)
-AUTO_MIN_DOFS = AUTO_CROSSOVER
+# stick/slip solve and the nested iterative one cost the same at 68 x 38 (11k unknowns, 0.86 s and
+# 0.88 s), the nested one is faster at 136 x 76 (42k: 4.6 s against 5.5 s), benchmarks/
+# defaults.json; with it solver.linear = "auto" takes the iterative path from
+# linear.NESTED_CROSSOVER where the coarsest mesh slides
+AUTO_MIN_DOFS = NESTED_CROSSOVER
 # ... and coarsens down to the last mesh with at least this many unknowns (34 x 19 has 2800):
 # coarser, the front is too far from the fine one's to save fine Newton steps
 COARSEST_DOFS = 2_500
@@ -213,7 +215,8 @@ def initial_guess(
     ``solve(cfg, initial=...)`` solves one mesh (the driver's own static solve, without nested
     iteration) and returns its Simulation.  ``levels``: the count (default :func:`check`'s);
     ``first``: the coarsest level already solved (:func:`solve_level`), to continue from;
-    ``linear``: solver.linear on the coarse levels still to solve (default the case's)."""
+    ``linear``: solver.linear on the coarse levels still to solve (default the case's), or
+    ``"nested"``: iterative on the levels from linear.NESTED_CROSSOVER unknowns, direct below."""
     levels = check(cfg) if levels is None else levels
     initial, records = None, []
     plate = cfg["plate"]
@@ -224,7 +227,10 @@ def initial_guess(
         if k == 1 and first is not None:
             sim, record = first
         else:
-            sim, record = solve_level(cfg, nx, ny, solve=solve, initial=initial, linear=linear)
+            chosen = linear
+            if linear == "nested":
+                chosen = "iterative" if vertex_dofs(nx, ny) >= NESTED_CROSSOVER else "direct"
+            sim, record = solve_level(cfg, nx, ny, solve=solve, initial=initial, linear=chosen)
         records.append(record)
         # the time left: the levels to come (and the fine mesh) in proportion to their size
         done = sum(r["dofs"] for r in records)

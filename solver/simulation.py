@@ -312,7 +312,20 @@ def _run_static(
         )
         nx, ny = sequencing.coarse_sizes(cfg["plate"]["nx"], cfg["plate"]["ny"], sequence.levels)[0]
         first = sequencing.solve_level(cfg, nx, ny, solve=solve, initial=None)
-        if cfg["solver"]["linear"] == "auto" and sequencing.sticks(first[0].model):
+        slides = not sequencing.sticks(first[0].model)
+        nested_iterative = (
+            cfg["solver"]["linear"] == "auto"
+            and slides
+            and model.blocked
+            and dofs >= linear.NESTED_CROSSOVER
+        )
+        if nested_iterative and model.linear != "iterative":
+            model.linear = "iterative"
+            linear_reason = (
+                f"auto: nested from {nx} x {ny}, which slides, and from "
+                f"{linear.NESTED_CROSSOVER} unknowns on"
+            )
+        if cfg["solver"]["linear"] == "auto" and not slides:
             try:  # where nothing slides: one factorisation per step, if it fits
                 meshing.check_size(cfg["plate"]["nx"], cfg["plate"]["ny"], linear="direct")
                 fits = True
@@ -336,8 +349,12 @@ def _run_static(
     )
     if sequence.levels:
         t_coarse = time.perf_counter()
-        auto_direct = model.linear == "direct" and cfg["solver"]["linear"] == "auto"
-        linear_coarse = "direct" if auto_direct else None
+        auto = cfg["solver"]["linear"] == "auto"
+        linear_coarse = None
+        if auto and model.linear == "direct":
+            linear_coarse = "direct"  # the coarsest mesh sticks, or a mixed layout
+        elif auto and slides and model.blocked:
+            linear_coarse = "nested"  # iterative from linear.NESTED_CROSSOVER on
         initial, coarse = sequencing.initial_guess(
             cfg, solve=solve, log=log, levels=sequence.levels, first=first, linear=linear_coarse
         )
