@@ -33,6 +33,7 @@ crosses and in the stick-zone oscillation beside it.  Both parts are assembled c
 
 from __future__ import annotations
 
+import math
 import time
 from pathlib import Path
 from typing import Any
@@ -52,11 +53,18 @@ from .transfer import carry_state
 DEFAULT_TOL = 0.05  # relative estimate at which the refinement stops
 DEFAULT_MAX_DOFS = 200_000
 DORFLER = 0.5  # the marked cells carry this fraction of the estimated error squared
+# ... but a level multiplies the unknowns by at most this: the marked set is cut to its cells
+# of the largest indicators (the whole front and dwr's Dörfler set double the unknowns at every
+# level, so a stop at tol lands on a mesh up to twice the one needed; with 1.5 the paper-slip
+# run of --adapt-tol 0.01 stops at 14k unknowns instead of 22.6k, benchmarks/adaptivity_goals.json)
+MAX_GROWTH = 1.5
 MAX_LEVELS = 25
 INDICATORS = ("zz", "dwr", "dwr-front")
 # dwr-front: dissipation, Rx and slip area within 1 % at once with the fewest unknowns (the
 # benchmark in docs/convergence.md); zz and dwr stay available
 DEFAULT_INDICATOR = "dwr-front"
+# the goal quantities whose estimated relative errors the stop tests (--adapt-goal)
+GOALS = ("dissipation", "reaction", "active_area")
 ADAPTED_MESH_PICTURE = figures.ADAPTED_MESH_FIGURE
 
 
@@ -358,6 +366,40 @@ def refine(plate: Plate, cells: np.ndarray) -> Plate:
     return Plate(mesh=fine, facet_tags=tags, tags=plate.tags)
 
 
+def refine_at_most(
+    plate: Plate, cells: np.ndarray, fields: list, most: float, comm: MPI.Comm, *, tries: int = 4
+) -> tuple[Plate, int]:
+    """The plate with ``cells`` refined, or with the part of them of the largest indicators
+    (``fields``: the marking's cell fields, each relative to its own largest value, the first
+    breaking ties) if the refined mesh would have more than ``most`` unknowns; (the refined
+    plate, its unknowns).  The cut is the same on any number of ranks (the priorities are
+    gathered); a few refinements, each cheap beside a solve, find its size."""
+    fine = refine(plate, cells)
+    dofs = 4 * fine.mesh.topology.index_map(0).size_global  # two layers of vector P1
+    if dofs <= most:
+        return fine, dofs
+    priority = np.zeros(len(cells))
+    for f in fields:
+        values = f.x.array[cells]
+        top = comm.allreduce(float(values.max(initial=0.0)), op=MPI.MAX)
+        priority = np.maximum(priority, values / top if top > 0 else values)
+    first = fields[0].x.array[cells]
+    top = comm.allreduce(float(first.max(initial=0.0)), op=MPI.MAX)
+    priority = priority + 1e-6 * (first / top if top > 0 else first)  # ties: the first field
+    ranked = np.sort(np.concatenate(comm.allgather(priority)))[::-1]
+    before = 4 * plate.mesh.topology.index_map(0).size_global
+    keep = len(ranked)
+    for _ in range(tries):
+        # the new vertices grow about in proportion to the marked cells
+        keep = max(1, int(keep * (most - before) / max(dofs - before, 1) * 0.95))
+        threshold = ranked[min(keep, len(ranked)) - 1]
+        fine = refine(plate, cells[priority >= threshold])
+        dofs = 4 * fine.mesh.topology.index_map(0).size_global
+        if dofs <= most:
+            break
+    return fine, dofs
+
+
 # --- the adaptive loop ----------------------------------------------------------------------
 
 
@@ -373,12 +415,20 @@ def run(
     fraction: float = DORFLER,
     max_levels: int = MAX_LEVELS,
     indicator: str = DEFAULT_INDICATOR,
+    goals: str | tuple[str, ...] | list[str] | None = None,
+    growth: float = MAX_GROWTH,
 ) -> simulation.Simulation:
     """Solve ``cfg`` (triangles, see :func:`prepare`) adaptively; the last level's Simulation,
     whose summary carries ``adaptivity`` = {levels, converged, ...}.  ``out`` (an
-    results.OutputDir) receives the picture of the adapted mesh."""
+    results.OutputDir) receives the picture of the adapted mesh.
+
+    The stop: each of ``goals`` (:data:`GOALS`, or a comma-separated string of them; default
+    all three) has an estimated error at each level (:func:`goal_estimates`), and the run stops,
+    converged, at the first level where every one is at most ``tol`` relative to its value.
+    ``growth``: the most a level may multiply the unknowns by (:func:`refine_at_most`)."""
     tol = DEFAULT_TOL if tol is None else tol
     max_dofs = DEFAULT_MAX_DOFS if max_dofs is None else max_dofs
+    goals = parse_goals(goals)
     cfg = prepare(cfg, tol=tol, max_dofs=max_dofs, quiet=True)
     if indicator not in INDICATORS:
         raise InputError(f"--adapt-indicator {indicator!r}: one of {', '.join(INDICATORS)}")
@@ -393,38 +443,22 @@ def run(
         sim = simulation.run(
             cfg, comm=comm, petsc_options=petsc_options, quiet=True, plate=plate, initial=initial
         )
-        record = level_record(sim, indicator=indicator)
+        record = level_record(sim, indicator=indicator, dual="dissipation" in goals)
+        record["goals"] = goal_estimates(record, levels[-1] if levels else None, goals)
         levels.append(record)
-        goal = ""
-        if indicator in ("dwr", "dwr-front"):
-            goal = (
-                f", dissipation {record['estimate_dissipation']:.2e}, signed "
-                f"{record['dissipation_error_estimate']:+.3e} N mm"
-            )
-        if indicator == "dwr-front":
-            goal += f", slip area {record['estimate_slip_area']:.2e}"
-        log(
-            f"adapt {k:2d}: {record['cells']} cells, {record['dofs']} unknowns, estimate "
-            f"{record['estimate']:.3e} (elastic {record['estimate_elastic']:.2e}, friction "
-            f"{record['estimate_friction']:.2e}{goal}), Rx = {record['reaction_right_x']:.6f} N, "
-            f"dissipation = {record['friction_dissipation']:.4f} N mm, slip area "
-            f"{100 * record['slip_area_fraction']:.3f} % at the {record['slip_area_points']} "
-            f"({record['wall_time_s']:.1f} s)"
-        )
-        keys = {
-            "zz": ["estimate"],
-            "dwr": ["estimate_dissipation"],
-            "dwr-front": ["estimate_dissipation", "estimate_slip_area"],
-        }[indicator]
-        if all(record[key] <= tol for key in keys):
+        worst = worst_error(record)
+        log(level_line(k, record, tol=tol, left=_time_left(levels, tol, max_dofs)))
+        if worst <= tol:
             converged = True
-            stop = ", ".join(f"{key} {record[key]:.3e}" for key in keys) + f" <= tol {tol:g}"
+            stop = (
+                ", ".join(f"{g} {v['relative_error']:.2e}" for g, v in record["goals"].items())
+                + f" <= tol {tol:g} (estimated relative errors)"
+            )
             break
         n = sim.model.Q.dofmap.index_map.size_local
         marked = [dorfler(f.x.array[:n], comm, fraction=fraction) for f in sim.marking]
-        fine = refine(plate, np.unique(np.concatenate(marked)).astype(np.int32))
-        vertices = fine.mesh.topology.index_map(0).size_global
-        dofs = 4 * vertices  # two layers of vector P1
+        cells = np.unique(np.concatenate(marked)).astype(np.int32)
+        fine, dofs = refine_at_most(plate, cells, sim.marking, record["dofs"] * growth, comm)
         if dofs > max_dofs:
             stop = f"the next mesh would have {dofs} unknowns > --adapt-max-dofs {max_dofs}"
             break
@@ -437,9 +471,14 @@ def run(
         "levels": levels,
         "converged": converged,
         "stop": stop,
+        "goals": list(goals),
+        # the last level's goals: each value (the dissipation DWR-corrected) and its estimated
+        # error, the answer of the run
+        "answer": levels[-1]["goals"],
         "tol": tol,
         "max_dofs": max_dofs,
         "marking_fraction": fraction,
+        "max_growth": growth,
         "indicator": indicator,
     }
     sim.summary["wall_time_s"] = comm.allreduce(time.perf_counter() - t0, op=MPI.MAX)
@@ -468,11 +507,14 @@ def estimate(model: TwoLayerModel, elastic_energy: float):
     return total, (parts[0] / norm2) ** 0.5, (parts[1] / norm2) ** 0.5, (eta_e, eta_f)
 
 
-def level_record(sim: simulation.Simulation, *, indicator: str = DEFAULT_INDICATOR) -> dict:
+def level_record(
+    sim: simulation.Simulation, *, indicator: str = DEFAULT_INDICATOR, dual: bool = False
+) -> dict:
     """One entry of ``adaptivity.levels``; the fields it marks on are kept on ``sim``:
     ``sim.indicators`` (η_E², η_F²) and ``sim.marking``, a list of cell fields whose Dörfler
     sets are refined together: [η_E² + η_F²] for ``zz``, [the dual-weighted residual's η_K]
-    for ``dwr``, and [η_K, the slip-area indicator η_A,K] for ``dwr-front``."""
+    for ``dwr``, and [η_K, the slip-area indicator η_A,K] for ``dwr-front``.  ``dual``: compute
+    the dissipation's dual-weighted residual with ``zz`` too (for the dissipation goal)."""
     s = sim.summary
     model = sim.model
     comm = model.mesh.comm
@@ -504,7 +546,7 @@ def level_record(sim: simulation.Simulation, *, indicator: str = DEFAULT_INDICAT
         "newton_iterations": sum(s["newton_iterations"]),
         "wall_time_s": s["wall_time_s"],
     }
-    if indicator in ("dwr", "dwr-front"):
+    if indicator in ("dwr", "dwr-front") or dual:
         t0 = time.perf_counter()
         cells, _, signed = dual_weighted_residual(model)
         n = model.Q.dofmap.index_map.size_local
@@ -525,7 +567,7 @@ def level_record(sim: simulation.Simulation, *, indicator: str = DEFAULT_INDICAT
             dissipation_corrected=s["friction_dissipation"] + signed,
         )
         marking_s += time.perf_counter() - t0
-    else:
+    if indicator == "zz":
         eta_e, eta_f = fields
         marking = fem.Function(model.Q)
         marking.x.array[:] = eta_e.x.array + eta_f.x.array
@@ -534,3 +576,117 @@ def level_record(sim: simulation.Simulation, *, indicator: str = DEFAULT_INDICAT
     record["marking_s"] = comm.allreduce(marking_s, op=MPI.MAX)
     record["wall_time_s"] += record["marking_s"]
     return record
+
+
+# --- the goals: their values and estimated errors, the stop, the progress line -----------------
+
+
+def parse_goals(goals: str | tuple[str, ...] | list[str] | None) -> tuple[str, ...]:
+    """The goals of ``--adapt-goal`` ("dissipation,reaction,active_area", or a sequence; None:
+    all of :data:`GOALS`), in GOALS order, or InputError in one line."""
+    if goals is None:
+        return GOALS
+    names = [g.strip() for g in goals.split(",")] if isinstance(goals, str) else list(goals)
+    unknown = [g for g in names if g not in GOALS]
+    if unknown or not names:
+        raise InputError(
+            f"--adapt-goal {','.join(map(str, names))!r}: a comma-separated list of "
+            f"{', '.join(GOALS)}"
+        )
+    return tuple(g for g in GOALS if g in names)
+
+
+def goal_estimates(
+    record: dict[str, Any], previous: dict[str, Any] | None, goals: tuple[str, ...]
+) -> dict[str, dict[str, Any]]:
+    """Each goal's value at this level and its estimated error (summary: ``adaptivity.levels
+    [k].goals``).  The values: ``dissipation``, the DWR-corrected dissipation J(u_h) + Σ η_i
+    (``dissipation_corrected``); ``reaction``, Rx on the loaded edge; ``active_area``, the
+    ``active_area_fraction``.
+
+    The estimate, from level 1 on, is Richardson's on the adapted sequence: with the error
+    falling as 1/N (second order in h, as the uniform meshes show for the dissipation and Rx),
+    the error of level k is |V_k − V_{k−1}| / (N_k/N_{k−1} − 1); and, so that a change that is
+    small by chance (a value crossing its limit) does not stop the run, at least the previous
+    level's such estimate carried to this level, divided by N_k/N_{k−1}.  On the first level
+    there is none (null: no stop there), except for the dissipation, whose |Σ η_i| (the
+    dual-weighted estimate of the uncorrected J's error, signed in ``dwr_error_estimate``)
+    bounds the corrected value's.  The effectivity of Σ η_i (its ratio to the actual error of
+    the uncorrected J) is recorded by benchmarks/adaptivity_goals.py."""
+    out: dict[str, dict[str, Any]] = {}
+    keys = {
+        "dissipation": "dissipation_corrected",
+        "reaction": "reaction_right_x",
+        "active_area": "active_area_fraction",
+    }
+    for goal in goals:
+        key = keys[goal]
+        value = record[key]
+        entry: dict[str, Any] = {"value": value}
+        if goal == "dissipation":
+            entry["uncorrected"] = record["friction_dissipation"]
+            entry["dwr_error_estimate"] = record["dissipation_error_estimate"]
+        error, how = None, "none on the first level"
+        if previous is not None and key in previous:
+            growth = record["dofs"] / previous["dofs"]
+            error = abs(value - previous[key]) / max(growth - 1.0, 1e-12)
+            how = "Richardson: |change| / (N_k/N_k-1 - 1)"
+            carried = (previous.get("goals", {}).get(goal) or {}).get("richardson")
+            if carried is not None and carried / growth > error:
+                error, how = carried / growth, "the previous level's estimate / (N_k/N_k-1)"
+            entry["richardson"] = abs(value - previous[key]) / max(growth - 1.0, 1e-12)
+        elif goal == "dissipation":
+            error = abs(record["dissipation_error_estimate"])
+            how = "|dual-weighted residual| (first level)"
+        relative = None if error is None or not value else error / abs(value)
+        entry.update(error_estimate=error, relative_error=relative, estimated_by=how)
+        out[goal] = entry
+    return out
+
+
+def worst_error(record: dict[str, Any]) -> float:
+    """The largest estimated relative error of a level's goals (inf where one has none)."""
+    values = [g["relative_error"] for g in record["goals"].values()]
+    return max(math.inf if v is None else v for v in values)
+
+
+GOAL_UNITS = {"dissipation": ("dissipation", "N mm", 1.0), "reaction": ("Rx", "N", 1.0)}
+
+
+def level_line(k: int, record: dict[str, Any], *, tol: float, left: str = "") -> str:
+    """The progress line of adaptive level k: the mesh, each goal's value ± its estimated
+    error (relative), the time and what is left."""
+    parts = []
+    for goal, g in record["goals"].items():
+        name, unit, scale = GOAL_UNITS.get(goal, ("active area", "%", 100.0))
+        rel = "no estimate yet" if g["relative_error"] is None else f"{g['relative_error']:.1e}"
+        err = "" if g["error_estimate"] is None else f" ± {scale * g['error_estimate']:.3g}"
+        parts.append(f"{name} {scale * g['value']:.6g}{err} {unit} ({rel})")
+    return (
+        f"adapt {k:2d}: {record['dofs']} unknowns, {', '.join(parts)}; tol {tol:g} "
+        f"({record['wall_time_s']:.1f} s{left})"
+    )
+
+
+def _time_left(levels: list[dict[str, Any]], tol: float, max_dofs: int) -> str:
+    """ ", about N levels and T s left" from the rate at which the worst goal's estimate fell
+    over the last two levels and the growth of the meshes, or "" where it cannot be told."""
+    if len(levels) < 3:
+        return ""
+    worst = [worst_error(r) for r in levels[-2:]]
+    if not all(math.isfinite(w) and w > 0 for w in worst) or worst[1] <= tol:
+        return ""
+    rate = worst[1] / worst[0]
+    if rate >= 1.0:
+        return ", the estimate did not fall: no time left known"
+    count = max(1, math.ceil(math.log(tol / worst[1]) / math.log(rate)))
+    growth = max(levels[-1]["dofs"] / levels[-2]["dofs"], 1.0)
+    time_growth = max(levels[-1]["wall_time_s"] / max(levels[-2]["wall_time_s"], 1e-9), 1.0)
+    dofs, seconds, n = levels[-1]["dofs"], 0.0, 0
+    step = levels[-1]["wall_time_s"]
+    while n < count and dofs * growth <= max_dofs:
+        dofs, step, n = dofs * growth, step * time_growth, n + 1
+        seconds += step
+    if n == 0:
+        return ", the next mesh would pass --adapt-max-dofs"
+    return f", about {n} level{'s' if n != 1 else ''} and {seconds:.0f} s left"

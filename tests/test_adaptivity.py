@@ -4,6 +4,7 @@ on the adapted mesh, the command line, and 2 ranks against 1."""
 from __future__ import annotations
 
 import json
+import math
 
 import numpy as np
 import pytest
@@ -32,8 +33,42 @@ GOALS = {
 
 @pytest.fixture(scope="module", params=adaptivity.INDICATORS)
 def adapted(request):
+    """Each indicator, refining its whole Dörfler set at every level (growth unbounded)."""
     limit = LIMITS[request.param]
-    return adaptivity.run(_case(), quiet=True, tol=1e-6, max_dofs=limit, indicator=request.param)
+    return adaptivity.run(
+        _case(), quiet=True, tol=1e-6, max_dofs=limit, indicator=request.param, growth=math.inf
+    )
+
+
+def test_the_goals_stop_the_run_and_carry_their_estimates() -> None:
+    """The default run stops on the goals: each level's goals hold a value and (from level 1)
+    an estimated error; the run converges where all are at most tol, the last level is the
+    answer, and no level grows the unknowns by more than MAX_GROWTH (a little more: the
+    conforming closure)."""
+    sim = adaptivity.run(_case(), quiet=True, tol=0.05, max_dofs=20_000)
+    block = sim.summary["adaptivity"]
+    assert block["converged"] is True and block["goals"] == list(adaptivity.GOALS)
+    levels = block["levels"]
+    assert levels[0]["goals"]["reaction"]["error_estimate"] is None  # no estimate on level 0
+    assert levels[0]["goals"]["dissipation"]["error_estimate"] > 0.0  # |Σ η_i|
+    last = levels[-1]["goals"]
+    assert block["answer"] == last
+    assert all(g["relative_error"] <= 0.05 for g in last.values())
+    d = last["dissipation"]
+    assert d["value"] == pytest.approx(d["uncorrected"] + d["dwr_error_estimate"])
+    for a, b in zip(levels, levels[1:], strict=False):
+        assert b["dofs"] <= 1.6 * a["dofs"], (a["dofs"], b["dofs"])
+    only = adaptivity.run(_case(), quiet=True, tol=0.05, max_dofs=20_000, goals="reaction")
+    assert list(only.summary["adaptivity"]["answer"]) == ["reaction"]
+    assert len(only.summary["adaptivity"]["levels"]) <= len(levels)
+
+
+@pytest.mark.parametrize("goals", ["", "energy", "dissipation,slip"])
+def test_unknown_goals_are_refused_in_one_line(goals) -> None:
+    with pytest.raises(config.InputError, match="--adapt-goal") as err:
+        adaptivity.parse_goals(goals)
+    assert "\n" not in str(err.value)
+    assert adaptivity.parse_goals("active_area,dissipation") == ("dissipation", "active_area")
 
 
 def test_estimate_decreases_monotonically(adapted) -> None:
