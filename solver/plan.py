@@ -317,7 +317,8 @@ def petsc_files(tokens: list[str], *, _depth: int = 0) -> PetscFiles:
         if value is None:
             continue
         if name in _FILE_OPTIONS:
-            found.writes.append((shown, value.split(":")[0]))
+            if value.split(":")[0]:  # (-info :vec is the screen, for some classes)
+                found.writes.append((shown, value.split(":")[0]))
             continue
         kind, colon, rest = value.partition(":")
         if not colon:
@@ -397,6 +398,17 @@ def _typed(argv: list[str], flag: str) -> str | None:
     return value
 
 
+def _petscrc(environ: dict[str, str]) -> list[str]:
+    """PETSc reads ``~/.petscrc``, ``./.petscrc`` and ``./petscrc`` by itself: those that
+    exist are options files like any other, checked the same way."""
+    home = environ.get("HOME", "")
+    found = []
+    for rc in (Path(home) / ".petscrc" if home else None, Path(".petscrc"), Path("petscrc")):
+        if rc is not None and rc.is_file():
+            found += ["-options_file", str(rc.resolve())]
+    return found
+
+
 def _petsc_env(environ: dict[str, str]) -> list[str]:
     if environ.get("PETSC_OPTIONS_YAML", "").strip():
         raise PlanError("PETSC_OPTIONS_YAML is not supported by warpweft: use PETSC_OPTIONS")
@@ -461,7 +473,12 @@ def plan(argv: list[str], *, environ: dict[str, str] | None = None) -> Plan:
             rewrite["--out"] = str(out)
         _ours_or_empty(out)
         p.rw.append(out)
-        tokens = [*extra, *_petsc_env(environ), *petsc_tokens(_table(raw, "solver", "petsc"))]
+        tokens = [
+            *_petscrc(environ),
+            *extra,
+            *_petsc_env(environ),
+            *petsc_tokens(_table(raw, "solver", "petsc")),
+        ]
         p.ro += confine_petsc(tokens, out)
         if command == "run":
             p.expect.append(out / SUMMARY_FILE)

@@ -165,3 +165,12 @@ def test_a_config_that_is_a_pipe_or_a_loop_is_one_line(here: Path) -> None:
     os.symlink(here / "la.toml", here / "lb.toml")
     with pytest.raises(plan.PlanError, match="loop of symbolic links"):
         _plan("run", "la.toml")
+
+
+def test_petscrc_files_are_checked_as_options_files(here: Path) -> None:
+    """PETSc reads ./.petscrc by itself: a viewer in it is confined like any other."""
+    (here / ".petscrc").write_text(f"-ksp_view ascii:{README}\n")
+    with pytest.raises(plan.PlanError, match="outside the output folder"):
+        _plan("run", "paper", "--out", "res")
+    (here / ".petscrc").write_text("-info :vec\n-ksp_view ascii:res/ksp.txt\n")
+    assert _plan("run", "paper", "--out", "res").rw == [here / "res"]
