@@ -13,9 +13,9 @@ demo's printed output and pictures as today's code gives them:
 - each in a working folder of its own, where its results go, in a scratch folder inside the
   build's output folder (see :func:`demo_scratch`), removed at the end: never in the
   checkout, which is read-only to a run;
-- deterministic: the lines of Newton's progress that tell the seconds a solve has taken
-  (printed every 2 s of a long solve, so more or fewer of them on a busier machine) are left
-  out of the pages (``docs/_ext``);
+- deterministic: the clock in the demos' output is left out of the pages (``docs/_ext``):
+  the lines of Newton's progress inside a long solve (one every 2 s, so more or fewer of them
+  on a busier machine) and the time elapsed and left of the load steps;
 - ``demos/verification.py`` is not executed: it takes about two minutes, and its tables time
   the solvers, which differs from build to build (its page says so).
 

@@ -75,7 +75,9 @@ def test_demos_show_their_results(site: Path) -> None:
             continue
         assert "cell_output" in text, demo.name
         assert "Traceback" not in text, demo.name
-        assert not re.search(r"newton +\d+: \|F\| = .*, \d+ s$", html.unescape(text), re.M)
+        text = html.unescape(text)  # and no clock: a build gives the same pages each time
+        assert not re.search(r"newton +\d+: \|F\| = .*, \d+ s$", text, re.M), demo.name
+        assert " elapsed, about " not in text and not re.search(r" s left\b", text), demo.name
     paper = (site / "demos" / "paper_plate.html").read_text()
     assert "pictures and fields in results/demos/paper_plate/" in paper
     images = re.findall(r'<img [^>]*src="\.\./_images/([^"]+\.png)"', paper)
@@ -84,6 +86,25 @@ def test_demos_show_their_results(site: Path) -> None:
         assert (site / "_images" / image).stat().st_size > 10_000, image
     assert not (site / ".demo-runs").exists() and not (site.parent / "jupyter_execute").exists()
     assert not ownership.foreign_entries(site, ownership.read_manifest(site))
+
+
+def test_the_clock_is_cut_from_the_demos_output() -> None:
+    """docs/_ext's filter knows the formats of the progress lines that tell the time."""
+    import sys
+
+    sys.path.insert(0, str(ROOT / "docs" / "_ext"))
+    import warpweft_docs
+
+    from solver import sequencing, simulation
+
+    step = "step   3: load 0.1000 (d =   3.000 mm), newton   3 its (2 outer), F = 264.49 N"
+    assert warpweft_docs.without_clock(step + simulation.time_left(12.0, 0.1, 1.0)) == step
+    assert warpweft_docs.without_clock(step + simulation.time_left(700.0, 0.1, 1.0)) == step
+    record = {"nx": 34, "ny": 19, "dofs": 2800, "newton_iterations": [3, 2], "wall_time_s": 1.25}
+    level = sequencing.level_line(record, 1, 3, left=12.0)
+    assert warpweft_docs.without_clock(level) == level.split(" (")[0]
+    heartbeat = "  newton  43: |F| = 1.596e-01 (atol 2.1e-02), |du| = 2.02e-01, krylov 1, 2 s"
+    assert warpweft_docs.without_clock(f"{step}\n{heartbeat}\n{step}") == f"{step}\n{step}"
 
 
 def test_cli_reference_is_the_parsers_help(site: Path) -> None:

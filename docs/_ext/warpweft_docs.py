@@ -10,9 +10,9 @@
   Unicode sub- and superscripts, for the browser's ``<title>``, where MathJax cannot render.
 - Docstrings are plain text with mathematical notation (``|ū| ≥ ε``): a bar is escaped before
   reStructuredText reads it, so that it is not taken for a substitution reference.
-- :func:`drop_timed_lines`: the demos' printed output without the lines of Newton's progress
-  that tell the seconds a solve took (solver.nonlinear.progress_monitor prints one every 2 s
-  of a long solve), so that a build gives the same pages each time.
+- :func:`drop_timed_lines`: the demos' printed output without the clock (the progress lines
+  that tell the seconds a solve took, the time elapsed and left in others), so that a build
+  gives the same pages each time.
 """
 
 from __future__ import annotations
@@ -173,24 +173,42 @@ def plain_page_title(app, pagename, templatename, context, doctree) -> None:
         context["title"] = plain_title(context["title"])
 
 
-# "  newton  43: |F| = 1.596e-01 (atol 2.1e-02), |du| = 2.02e-01, krylov 1, ..., 2 s"
+# The clock in the demos' printed output, which differs from build to build: Newton's progress
+# lines inside a long solve (solver.nonlinear.progress_monitor, every 2 s: more or fewer of them
+# on a busier machine) are dropped,
+#   "  newton  43: |F| = 1.596e-01 (atol 2.1e-02), |du| = 2.02e-01, krylov 1, ..., 2 s"
 TIMED = re.compile(r"^ +newton +\d+: \|F\| = .*, \d+ s$")
+# and the times in the lines that report progress are cut out of them:
+_DURATION = r"\d+(\.\d+)? (s|min|h)"
+CLOCK = [
+    # a load step's "; 12 s elapsed, about 30 s left" (solver.simulation.time_left)
+    re.compile(rf"; {_DURATION} elapsed, about {_DURATION} left"),
+    # a nested-iteration level's " (4.2 s, about 12 s left)" (solver.sequencing.level_line)
+    re.compile(rf" \({_DURATION}(, about {_DURATION} left)?\)$"),
+]
+
+
+def without_clock(text: str) -> str:
+    """``text`` without the lines and the parts of lines that tell the time (see TIMED)."""
+    lines = [line for line in text.split("\n") if not TIMED.match(line)]
+    for pattern in CLOCK:
+        lines = [pattern.sub("", line) for line in lines]
+    return "\n".join(lines)
 
 
 def drop_timed_lines(app, doctree) -> None:
-    """Remove the timed progress lines from the demos' printed output (myst-nb's literal
-    blocks of class ``output``), and a block that held nothing else."""
+    """The demos' printed output (myst-nb's literal blocks of class ``output``) without the
+    clock (:func:`without_clock`); a block that held nothing else is removed."""
     for block in list(doctree.findall(nodes.literal_block)):
         if "output" not in block["classes"]:
             continue
-        lines = block.astext().split("\n")
-        kept = [line for line in lines if not TIMED.match(line)]
-        if len(kept) == len(lines):
+        before = block.astext()
+        text = without_clock(before)
+        if text == before:
             continue
-        if not "".join(kept).strip():
+        if not text.strip():
             block.parent.remove(block)
             continue
-        text = "\n".join(kept)
         block.rawsource = text
         block.children = []
         block += nodes.Text(text)
