@@ -530,3 +530,23 @@ class Trust(Folder):
             err.strip(), "warpweft: error: interrupted by SIGHUP; no partial results written"
         )
         self.assertFalse(out.exists(), "no .partial-*, no .lock: the folder it made is gone")
+
+    @needs_container
+    def test_no_result_lands_after_the_launcher_died(self) -> None:
+        """kill -9 of the launcher and of its watchdog, so that the container lives on: the run
+        finds the launcher's lease free at its commit, and commits nothing."""
+        out = self.tmp / "orphan"
+        proc = start("run", "paper-slip", "--theta", "30", "--nx", "68", "--ny", "38",
+                     "--quiet", "--out", str(out))  # fmt: skip
+        self.addCleanup(proc.kill)
+        wait_for(lambda: bool(containers_of(proc.pid)), 120, "the container")
+        # the watchdog alone (the engine's client and its monitor must live on)
+        watchdogs = subprocess.run(["pgrep", "-f", f"^bash -c while kill -0 .* warpweft-{proc.pid}-"],
+                                   capture_output=True, text=True).stdout.split()  # fmt: skip
+        self.assertEqual(len(watchdogs), 1, watchdogs)
+        os.kill(int(watchdogs[0]), signal.SIGKILL)
+        proc.kill()
+        proc.wait()
+        wait_for(lambda: not containers_of(proc.pid), 300, "the orphaned run to end")
+        self.assertFalse((out / "summary.json").exists(), "nothing committed after the launcher")
+        self.assertEqual([p.name for p in out.glob(".partial-*")], [])
