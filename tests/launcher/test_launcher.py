@@ -541,8 +541,9 @@ class Trust(Folder):
         self.addCleanup(proc.kill)
         wait_for(lambda: bool(containers_of(proc.pid)), 120, "the container")
         # the watchdog alone (the engine's client and its monitor must live on)
-        watchdogs = subprocess.run(["pgrep", "-f", f"^bash -c while kill -0 .* warpweft-{proc.pid}-"],
-                                   capture_output=True, text=True).stdout.split()  # fmt: skip
+        pattern = f"^bash -c while kill -0 .* warpweft-{proc.pid}-"
+        watchdogs = subprocess.run(["pgrep", "-f", pattern], capture_output=True, text=True)
+        watchdogs = watchdogs.stdout.split()
         self.assertEqual(len(watchdogs), 1, watchdogs)
         os.kill(int(watchdogs[0]), signal.SIGKILL)
         proc.kill()
