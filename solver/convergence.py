@@ -34,8 +34,9 @@ import numpy as np
 from dolfinx import geometry
 from mpi4py import MPI
 
-from . import meshing, postprocess, simulation
+from . import meshing, postprocess, sequencing, simulation
 from .config import Config, InputError
+from .transfer import carry_state
 
 CONVERGENCE_FILE = "convergence.json"
 CONVERGENCE_PICTURE = "convergence.png"
@@ -43,6 +44,9 @@ RATIO = 2.0  # h is halved from one level to the next
 ORDER_AGREEMENT = 0.25  # the last two observed orders agree within 25 %: asymptotic
 SAFETY = 1.25  # Roache's factor of safety of the grid convergence index (three meshes or more)
 ACTIVE_AREA_DELTAS = (0.05, 0.1, 0.25, 0.5, 0.75, 0.9)  # the levels of active_area_by_delta
+# the time left of a study: a level's work grows as its unknowns to this power (the defaults'
+# stick/slip solve time, 68 x 38 to 272 x 152, benchmarks/defaults.json)
+WORK_EXPONENT = 1.1
 BAND_SAMPLES = 4001  # points along x = L/2 at which the slip is evaluated for the band width
 
 # the figures of merit whose convergence is measured (keys of a level record)
@@ -312,16 +316,37 @@ def study(
         "parameters": cfg.data,
     }
     t0 = time.perf_counter()
+    nested = cfg["solver"]["grid_sequence"] != 0  # "auto" (the default) or a count
+    record["nested"] = nested
+    initial = None
+    # the work of each level for the time left: unknowns to the power GROWTH (benchmarks/)
+    work = [sequencing.vertex_dofs(nx * 2**k, ny * 2**k) ** WORK_EXPONENT for k in range(levels)]
     for k in range(levels):
-        level_cfg = cfg.with_overrides({"plate.nx": nx * 2**k, "plate.ny": ny * 2**k})
+        overrides = {"plate.nx": nx * 2**k, "plate.ny": ny * 2**k}
+        if nested:  # the level starts from the previous one's solution, not its own sequence
+            overrides["solver.grid_sequence"] = 0
+        level_cfg = cfg.with_overrides(overrides)
+        t_level = time.perf_counter()
         try:
-            sim = simulation.run(level_cfg, comm=comm, petsc_options=petsc_options, quiet=True)
+            sim = simulation.run(
+                level_cfg,
+                comm=comm,
+                petsc_options=petsc_options,
+                quiet=True,
+                initial=initial,
+                progress=lambda line, k=k: log(f"  level {k + 1}/{levels}: {line}"),
+            )
         except ConvergenceError as err:
             err.partial = record
             err.args = (f"level {k + 1} ({nx * 2**k} x {ny * 2**k}): {err}",)
             raise
+        if nested and k + 1 < levels:
+            initial = carry_state(sim.model)
         row = level_record(sim)
+        row["wall_time_s"] = comm.allreduce(time.perf_counter() - t_level, op=MPI.MAX)
+        row["initial"] = "previous level" if nested and k > 0 else "cold"
         record["levels"].append(row)
+        left = simulation.time_left(time.perf_counter() - t0, sum(work[: k + 1]), sum(work))
         log(
             f"level {k + 1}/{levels}: {row['nx']} x {row['ny']}, {row['dofs']} unknowns, "
             f"Rx = {row['reaction_right_x']:.6f} N, dissipation = "
@@ -329,7 +354,7 @@ def study(
             f"{100 * row['slip_area_fraction']:.3f} % at the {row['slip_area_points']} (clear slip "
             f"{100 * row['clear_slip_area_fraction']:.3f} %), active area = "
             f"{100 * row['active_area_fraction']:.3f} %, band = "
-            f"{row['slip_band_width_mm']:.3f} mm ({row['wall_time_s']:.1f} s)"
+            f"{row['slip_band_width_mm']:.3f} mm ({row['wall_time_s']:.1f} s{left})"
         )
     _orders(record, record["levels"])
     record["wall_time_s"] = comm.allreduce(time.perf_counter() - t0, op=MPI.MAX)

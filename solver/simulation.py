@@ -92,6 +92,29 @@ class Steps(Protocol):
     def report(self, summary: dict[str, Any]) -> str | None: ...
 
 
+# a study's levels print Newton's progress at most this often (seconds)
+PROGRESS_EVERY = 10.0
+
+
+def time_left(elapsed: float, done: float, total: float, *, prefix: str = "; ") -> str:
+    """ "; 12 s elapsed, about 30 s left" from the work done of the total (load factor, unknowns
+    solved, ...) in ``elapsed`` seconds, in proportion; "" before anything is done.  Progress
+    is printed as lines, not as a tqdm bar (installed in the image): the lines go to logs and
+    CI, from rank 0 of many, where a bar's carriage returns would garble them."""
+    if done <= 0.0 or total <= 0.0:
+        return ""
+    left = max(elapsed * (total - done) / done, 0.0)
+    return f"{prefix}{_duration(elapsed)} elapsed, about {_duration(left)} left"
+
+
+def _duration(seconds: float) -> str:
+    if seconds < 90:
+        return f"{seconds:.0f} s"
+    if seconds < 5400:
+        return f"{seconds / 60:.1f} min"
+    return f"{seconds / 3600:.1f} h"
+
+
 def logger(comm: MPI.Comm, *, quiet: bool = False) -> Callable[[str], None]:
     """``log(message)``: print on rank 0 (nothing if ``quiet``), flushed at once."""
 
@@ -173,6 +196,7 @@ def run(
     initial: Callable[[Any], None] | None = None,
     restart: str | Path | None = None,
     summarise: bool = True,
+    progress: Callable[[str], None] | None = None,
 ) -> Simulation:
     """Solve ``cfg``, static or stepped; raises :class:`ConvergenceError` (with the history)
     when it fails, and :class:`InputError` (one line) for an option this kind of run cannot
@@ -188,7 +212,9 @@ def run(
     folder.  ``initial(model)``, for a static run, sets the initial guess (u, p) before the
     solve (adaptivity carries a coarser solution so).  ``summarise=False`` leaves the figures
     of :func:`postprocess.summarise` out of a static run's summary (the counts and times stay):
-    nested iteration's coarse solves are only starting points."""
+    nested iteration's coarse solves are only starting points.  ``progress(line)``, if given,
+    receives Newton's progress lines of a static run even when ``quiet`` (at most one per
+    PROGRESS_EVERY seconds: a study's levels)."""
     what = kind(cfg)
     sequencing.check(cfg)  # nested iteration: refused here for what it cannot serve
     model_options = dict(model_options or {})
@@ -216,6 +242,7 @@ def run(
             model_options=model_options,
             initial=initial,
             summarise=summarise,
+            progress=progress,
         )
     else:
         t0 = time.perf_counter()
@@ -281,6 +308,7 @@ def _run_static(
     model_options,
     initial,
     summarise: bool,
+    progress: Callable[[str], None] | None = None,
 ) -> Simulation:
     given = [n for n, v in (("plate", plate), ("body_forces", body_forces)) if v is not None]
     if initial is not None:
@@ -377,6 +405,8 @@ def _run_static(
             t0 += carry_s
     if not quiet:
         progress_monitor(newton, model, log)
+    elif progress is not None:
+        progress_monitor(newton, model, progress, every=PROGRESS_EVERY)
     comm.Barrier()
     setup_s = time.perf_counter() - t0
     check = _OptionCheck(newton, options, comm)
@@ -664,6 +694,7 @@ def solve_steps(
         result.steps = list(resume["steps"])
         result.cuts = resume["cuts"]
         result.history = list(resume.get("history", []))
+    t_steps, t_begin = time.perf_counter(), t  # for the time left (a restart begins at t)
     try:
         while t < 1.0 - 1e-12:
             dt = min(dt, 1.0 - t)
@@ -723,7 +754,8 @@ def solve_steps(
             model.accept_step()
             p_saved[:] = model.p.x.array
             dt_prev = dt
-            log(steps.progress(record))
+            elapsed = time.perf_counter() - t_steps
+            log(f"{steps.progress(record)}{time_left(elapsed, t - t_begin, 1.0 - t_begin)}")
             if record["locked_cells"] and not warned:
                 warned = True
                 log(

@@ -191,6 +191,28 @@ def test_study_same_on_all_ranks_as_serial() -> None:
     assert world["observed_order"].keys() == set(convergence.QUANTITIES)
 
 
+def test_study_levels_start_from_the_previous_level() -> None:
+    """By default each level starts from the previous level's solution (nested iteration), with
+    the cold-start answers to the solver's tolerance and fewer Newton steps on the fine levels;
+    solver.grid_sequence = 0 asks for cold starts."""
+    cfg = config.load("paper-slip").with_overrides({"plate.nx": 17, "plate.ny": 10})
+    nested = convergence.study(cfg, levels=3)
+    cold = convergence.study(cfg.with_overrides({"solver.grid_sequence": 0}), levels=3)
+    assert nested["nested"] is True and cold["nested"] is False
+    assert [r["initial"] for r in nested["levels"]] == ["cold", "previous level", "previous level"]
+    assert {r["initial"] for r in cold["levels"]} == {"cold"}
+    tol = cfg["solver"]["outer_tol"]
+    for a, b in zip(nested["levels"], cold["levels"], strict=True):
+        assert a["reaction_right_x"] == pytest.approx(b["reaction_right_x"], rel=tol / 10)
+        assert a["friction_dissipation"] == pytest.approx(b["friction_dissipation"], rel=tol)
+    fine = [
+        sum(np.atleast_1d(r["newton_iterations"]))
+        for r in (nested, cold)
+        for r in [r["levels"][-1]]
+    ]
+    assert fine[0] < fine[1], fine
+
+
 @pytest.mark.serial_only
 def test_converge_command(tmp_path) -> None:
     out = tmp_path / "conv"
