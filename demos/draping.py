@@ -111,8 +111,10 @@ d = sim.summary["draping"]
 # would take with inextensible yarns, no shear stiffness and no tool friction, *if the fabric
 # lay on the punch there*.  At this demo's short stroke (8 mm) the contact cap reaches only a
 # few mm from the pole, so the probe 20 mm out is off the punch and the two numbers are not
-# comparable (measured: 1.21° against 4.58°); docs/draping.md compares the whole maps on the
-# punch at a deeper stroke.
+# comparable (measured at the probe point: 2.44° against 4.58°; averaged over the same disc at
+# the same samples, 1.48° against 4.54°); docs/draping.md compares the whole maps on the punch
+# at a deeper stroke.  Both are point values: `shear_angle_at_probe_deg` is γ of the blank at
+# the probe point (the largest cell value, at the cells' centres, can be smaller).
 
 # %%
 R, s = cfg["draping"]["punch_radius"], cfg["draping"]["stroke"]
