@@ -519,6 +519,19 @@ def _abort_all_ranks() -> None:
     world.Abort(1)
 
 
+def _petsc_outputs(extra: list[str], cfg: Any, out: Any) -> tuple[str, ...]:
+    """The files in the output folder that the run's PETSc options write (for its manifest)."""
+    from . import plan
+
+    tokens = [
+        *plan._petscrc(dict(os.environ)),
+        *extra,
+        *os.environ.get("PETSC_OPTIONS", "").split(),
+        *plan.petsc_tokens(cfg["solver"]["petsc"]),
+    ]
+    return tuple(plan.petsc_outputs(tokens, out.path))
+
+
 def _can_plot() -> bool:
     """Whether the pictures' packages import here (pyvista and matplotlib: the [plot] extra)."""
     import importlib.util
@@ -693,7 +706,9 @@ def cmd_run(args: argparse.Namespace, extra: list[str]) -> int:
                 kept = f"; its last iterate, not a solution, is in {out_dir / failed}"
             record = simulation.failure_summary(cfg, err, comm=comm)
             out.write_json(results.FAILED_SUMMARY_FILE, record)
-            out.commit(failed=True, keep_failed=args.keep_failed)
+            out.commit(
+                failed=True, keep_failed=args.keep_failed, petsc=_petsc_outputs(extra, cfg, out)
+            )
         except BaseException:
             out.abandon()
             raise
@@ -738,7 +753,7 @@ def cmd_run(args: argparse.Namespace, extra: list[str]) -> int:
             except Exception as err:
                 if comm.rank == 0:
                     sys.stderr.write(f"warpweft: warning: no {figures.RUN_SUMMARY_FIGURE}: {err}\n")
-        out.commit()
+        out.commit(petsc=_petsc_outputs(extra, cfg, out))
     except config.InputError as err:  # the folder changed under the run (see OutputDir)
         return _fail(str(err), EXIT_INPUT) if comm.rank == 0 else EXIT_INPUT
     except Exception as err:
@@ -828,7 +843,7 @@ def cmd_converge(args: argparse.Namespace, extra: list[str]) -> int:
             )
         figures.on_rank0(comm, convergence.plot, record, out.tmp / convergence.CONVERGENCE_PICTURE)
         out.write_json(convergence.CONVERGENCE_FILE, record)
-        out.commit()
+        out.commit(petsc=_petsc_outputs(extra, cfg, out))
         _committed()
     except ConvergenceError as err:
         out.discard()

@@ -38,6 +38,7 @@ __all__ = [
     "write_manifest",
     "owned",
     "live",
+    "PETSC_ENTRY",
     "foreign_entries",
     "check_folder",
     "verify",
@@ -132,6 +133,9 @@ def write_manifest(folder: Path, entries: dict[str, dict]) -> None:
     os.replace(tmp, path)
 
 
+PETSC_ENTRY = {"kind": "petsc"}  # a file a PETSc option writes (PETSc writes it at its exit)
+
+
 def live(patterns: tuple[str, ...]) -> dict[str, Any]:
     """The manifest entry of a folder that its writer keeps changing in place (a forming
     run's ``restart/``, appended at every step): ours while every name in it is one that
@@ -148,6 +152,8 @@ def owned(folder: Path, name: str, entries: dict[str, dict] | None) -> bool:
         return False
     entry = entries[name]
     try:
+        if entry.get("kind") == "petsc":  # a viewer's or log's file, which PETSc writes itself
+            return not path.is_symlink() and path.is_file()
         if entry.get("kind") == "live":
             if path.is_symlink() or not path.is_dir():
                 return False

@@ -375,7 +375,35 @@ def confine_petsc(tokens: list[str], out: Path | None) -> list[Path]:
                 f"PETSc option {option!r} writes {str(target)!r}, outside the output folder "
                 f"{str(real_out)!r}: a run writes nowhere else; name a file inside it"
             )
+        if os.path.lexists(target) and not _petsc_owned(real_out, target):
+            raise PlanError(
+                f"PETSc option {option!r} would overwrite {str(target)!r}, which warpweft did "
+                "not write; move it away or name another file"
+            )
     return [check_path(name, "PETSc options file") for _, name in files.reads]
+
+
+def petsc_outputs(tokens: list[str], out: Path) -> list[str]:
+    """The names, directly in the output folder ``out``, of the files the PETSc options write
+    (the commit records them as warpweft's: PETSc writes them itself, some at its exit)."""
+    real_out = Path(os.path.realpath(out))
+    names = []
+    for _, name in petsc_files(tokens).writes:
+        target = Path(os.path.realpath(os.path.abspath(os.path.expanduser(name))))
+        if target.parent == real_out:
+            names.append(target.name)
+    return names
+
+
+def _petsc_owned(out: Path, target: Path) -> bool:
+    from . import ownership
+
+    if target.parent != out:
+        return False
+    try:
+        return ownership.owned(out, target.name, ownership.read_manifest(out))
+    except ownership.OwnershipError:
+        return False
 
 
 def _resolved(text: str, what: str, *, raw: str | None = None) -> tuple[Path, bool]:
@@ -518,7 +546,7 @@ def plan(argv: list[str], *, environ: dict[str, str] | None = None) -> Plan:
 CHECKOUT = Path(__file__).resolve().parent.parent
 CHECKOUT_OUTPUTS = {
     "bench": ["benchmarks"],
-    "docs": ["docs/_build/html", "docs/_generated", "docs/demos", "docs/jupyter_execute"],
+    "docs": ["docs/_build/html", "docs/_generated", "docs/demos"],
 }
 
 

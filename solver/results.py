@@ -134,7 +134,9 @@ class OutputDir:
         if self.comm.rank == 0:
             (self.tmp / name).write_text(json.dumps(data, indent=2, default=_jsonable) + "\n")
 
-    def commit(self, *, failed: bool = False, keep_failed: bool = False) -> None:
+    def commit(
+        self, *, failed: bool = False, keep_failed: bool = False, petsc: tuple[str, ...] = ()
+    ) -> None:
         """Rename everything into place (the summary last) and remove the temporary folder.
 
         Only what warpweft wrote is replaced or removed (solver/ownership.py): a converged
@@ -142,7 +144,9 @@ class OutputDir:
         one (``failed``) only the record of an earlier failure; its fields (e.g. the series)
         are dropped, or with ``keep_failed`` renamed to ``*.FAILED.xdmf``.  Signals wait until
         the renaming is done, and then the new result stands: the commit is the run's end.
-        If the launcher that started the run is gone (``kill -9``), nothing is committed."""
+        If the launcher that started the run is gone (``kill -9``), nothing is committed.
+        ``petsc``: names in the folder that PETSc options write (a log, a viewer's file),
+        recorded as warpweft's so that the next run may write them again."""
         self.comm.barrier()
         error = None
         if self.comm.rank == 0:
@@ -151,7 +155,7 @@ class OutputDir:
                     error = "gone"
                 else:
                     with _signals_deferred(redeliver=False) as held:
-                        self._commit(failed=failed, keep_failed=keep_failed)
+                        self._commit(failed=failed, keep_failed=keep_failed, petsc=petsc)
                     if held:
                         name = signal.Signals(held[0]).name
                         sys.stderr.write(
@@ -170,7 +174,7 @@ class OutputDir:
         if error:
             raise InputError(error)
 
-    def _commit(self, *, failed: bool, keep_failed: bool) -> None:
+    def _commit(self, *, failed: bool, keep_failed: bool, petsc: tuple[str, ...]) -> None:
         if failed:
             _mark_failed(self.tmp, keep=keep_failed)
         names = sorted(
@@ -187,6 +191,7 @@ class OutputDir:
                     "write (or which was changed since); nothing was replaced"
                 )
         new = {n: ownership.fingerprint(self.tmp / n) for n in names}
+        new.update({n: ownership.PETSC_ENTRY for n in petsc if n not in new})
         stale = [n for n in mine if n not in new and (not failed or n in FAILED_FILES)]
         ownership.write_manifest(self.path, {**mine, **new})  # before anything lands
         if SUMMARY_FILE in names:  # incomplete from here on, until the new one lands

@@ -174,3 +174,19 @@ def test_petscrc_files_are_checked_as_options_files(here: Path) -> None:
         _plan("run", "paper", "--out", "res")
     (here / ".petscrc").write_text("-info :vec\n-ksp_view ascii:res/ksp.txt\n")
     assert _plan("run", "paper", "--out", "res").rw == [here / "res"]
+
+
+def test_a_viewer_file_of_the_users_is_not_overwritten(here: Path) -> None:
+    """PETSc writes its viewers' files itself: one that is there and is not warpweft's
+    (recorded by the commit of the run whose PETSc wrote it) is refused, ours is written again."""
+    from solver import ownership
+
+    (here / "res").mkdir()
+    (here / "res" / "log.txt").write_text("the user's\n")
+    with pytest.raises(plan.PlanError, match="would overwrite .*log.txt.*which warpweft did not"):
+        _plan("run", "paper", "--out", "res", env={"PETSC_OPTIONS": "-log_view :res/log.txt"})
+    ownership.write_manifest(here / "res", {"log.txt": ownership.PETSC_ENTRY})
+    p = _plan("run", "paper", "--out", "res", env={"PETSC_OPTIONS": "-log_view :res/log.txt"})
+    assert p.rw == [here / "res"]
+    assert plan.petsc_outputs(["-log_view", ":res/log.txt", "-ksp_view", "ascii:res/a/b"],
+                              here / "res") == ["log.txt"]  # fmt: skip
