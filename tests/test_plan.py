@@ -182,6 +182,7 @@ def test_a_viewer_file_of_the_users_is_not_overwritten(here: Path) -> None:
     from solver import ownership
 
     (here / "res").mkdir()
+    ownership.write_manifest(here / "res", {})  # an earlier result's folder
     (here / "res" / "log.txt").write_text("the user's\n")
     with pytest.raises(plan.PlanError, match="would overwrite .*log.txt.*which warpweft did not"):
         _plan("run", "paper", "--out", "res", env={"PETSC_OPTIONS": "-log_view :res/log.txt"})
