@@ -84,6 +84,11 @@ _positive_int = _int_at_least(1)
 _nonnegative_int = _int_at_least(0)
 
 
+def _levels(text: str) -> int | str:
+    """An argparse type: ``auto`` or an integer >= 0 (solver.grid_sequence)."""
+    return "auto" if text == "auto" else _nonnegative_int(text)
+
+
 def _path(text: str) -> str:
     """An argparse type for a path: ``~`` expanded (the shell does not after ``--out=``)."""
     return os.path.expanduser(text)
@@ -174,8 +179,9 @@ def parser() -> argparse.ArgumentParser:
     run.add_argument(
         "--linear",
         choices=["direct", "iterative", "auto"],
-        help="the linear solver inside Newton (solver.linear; default direct: MUMPS Cholesky; "
-        "iterative: CG + GAMG on the blocked layout; auto: iterative on large meshes)",
+        help="the linear solver inside Newton (solver.linear; default auto: chosen by size, "
+        "as the first line of the run says; direct: MUMPS Cholesky; iterative: CG + GAMG on "
+        "the blocked layout)",
     )
     run.add_argument(
         "--pc-variables",
@@ -186,10 +192,10 @@ def parser() -> argparse.ArgumentParser:
     )
     run.add_argument(
         "--grid-sequence",
-        type=_nonnegative_int,
-        metavar="N",
+        type=_levels,
+        metavar="N|auto",
         help="nested iteration: solve on N coarser meshes first, each starting the next "
-        "(solver.grid_sequence; static runs)",
+        "(solver.grid_sequence; static runs; default auto: by size)",
     )
 
     figures = sub.add_parser(
