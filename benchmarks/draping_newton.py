@@ -46,6 +46,7 @@ from solver.nonlinear import ConvergenceError
 
 HERE = Path(__file__).resolve().parent
 OUT = HERE / "draping_newton.json"
+VERBOSE = False  # --verbose: the progress line of each step
 
 DIRECTIONS = {
     "proximal": {"inner": "proximal", "preform": "never"},
@@ -97,7 +98,7 @@ def run(direction: str, mesh: int, *, stroke: float, steps: int) -> dict:
     entry: dict = {"direction": direction, "mesh": f"{mesh}x{mesh}", "ranks": comm.size}
     entry["dofs"] = model.V.dofmap.index_map.size_global * model.V.dofmap.index_map_bs
     try:
-        sim = simulation.run_steps(steps_, quiet=True, t_start=t0)
+        sim = simulation.run_steps(steps_, quiet=not VERBOSE, t_start=t0)
     except ConvergenceError as err:
         entry.update(
             converged=False,
@@ -148,7 +149,10 @@ def main() -> None:
     ap.add_argument("--steps", type=int, default=15)
     ap.add_argument("--out", type=Path, default=OUT)
     ap.add_argument("--merge", action="store_true", help="merge into the existing JSON")
+    ap.add_argument("--verbose", action="store_true", help="print each step's progress line")
     a = ap.parse_args()
+    global VERBOSE
+    VERBOSE = a.verbose
     comm = MPI.COMM_WORLD
     data = {"runs": []}
     if a.merge and a.out.is_file():
