@@ -58,7 +58,8 @@ def main(paths: list[str]) -> int:
         for run in ("paper-default", "slip-default"):
             for mesh, v in t.get(f"{run}_over_faster_path", {}).items():
                 if v["dofs"] < 100_000:
-                    out["targets"][f"{run} {mesh} <= 1.1x the faster path"] = {
+                    name = f"{run} {mesh} <= 1.1x the faster path ({Path(path).name})"
+                    out["targets"][name] = {
                         "ratio": v["ratio"],
                         "faster": v["faster"],
                         "chose": v["chose"],

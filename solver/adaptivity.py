@@ -2,8 +2,10 @@
 
 ``warpweft run CASE --adapt`` solves the case, computes an a-posteriori error indicator per
 cell, refines the smallest set of cells that carries half of the estimated error (Dörfler
-marking), carries the solution to the refined mesh as the next initial guess, and repeats
-until the relative estimate is below ``--adapt-tol`` or the next mesh would exceed
+marking, at most MAX_GROWTH times the unknowns per level), carries the solution to the refined
+mesh as the next initial guess, and repeats until the estimated relative error of every goal
+quantity (``--adapt-goal``: the DWR-corrected friction dissipation, the reaction Rx and the
+active area, :func:`goal_estimates`) is at most ``--adapt-tol``, or the next mesh would exceed
 ``--adapt-max-dofs`` unknowns.  DOLFINx refines simplices (Plaza's algorithm), so an adaptive
 run works on triangles: a quadrilateral case switches to triangles of the same nx × ny grid.
 
@@ -467,6 +469,7 @@ def run(
     else:
         stop = f"{max_levels} levels"
     log(f"adapt: {'converged' if converged else 'stopped'}: {stop}")
+    log(f"adapt: the answer at {levels[-1]['dofs']} unknowns: {answer_line(levels[-1])}")
     sim.summary["adaptivity"] = {
         "levels": levels,
         "converged": converged,
@@ -666,6 +669,18 @@ def level_line(k: int, record: dict[str, Any], *, tol: float, left: str = "") ->
         f"adapt {k:2d}: {record['dofs']} unknowns, {', '.join(parts)}; tol {tol:g} "
         f"({record['wall_time_s']:.1f} s{left})"
     )
+
+
+def answer_line(record: dict[str, Any]) -> str:
+    """Each goal of a level as value ± estimated error with its unit (the run's last line)."""
+    parts = []
+    for goal, g in record["goals"].items():
+        name, unit, scale = GOAL_UNITS.get(goal, ("active area", "%", 100.0))
+        if goal == "dissipation":
+            name = "dissipation (DWR-corrected)"
+        err = "" if g["error_estimate"] is None else f" ± {scale * g['error_estimate']:.3g}"
+        parts.append(f"{name} = {scale * g['value']:.6g}{err} {unit}")
+    return ", ".join(parts)
 
 
 def _time_left(levels: list[dict[str, Any]], tol: float, max_dofs: int) -> str:
