@@ -179,9 +179,10 @@ def parser() -> argparse.ArgumentParser:
     run.add_argument(
         "--linear",
         choices=["direct", "iterative", "auto"],
-        help="the linear solver inside Newton (solver.linear; default auto: chosen by size, "
-        "as the first line of the run says; direct: MUMPS Cholesky; iterative: CG + GAMG on "
-        "the blocked layout)",
+        help="the linear solver inside Newton (solver.linear; default auto: direct below "
+        "100000 unknowns and where nested iteration's coarsest mesh sticks everywhere, CG + "
+        "GAMG above and on sliding nested meshes from 20000 unknowns; direct: MUMPS Cholesky; "
+        "iterative: CG + GAMG on the blocked layout)",
     )
     run.add_argument(
         "--pc-variables",
@@ -195,7 +196,8 @@ def parser() -> argparse.ArgumentParser:
         type=_levels,
         metavar="N|auto",
         help="nested iteration: solve on N coarser meshes first, each starting the next "
-        "(solver.grid_sequence; static runs; default auto: by size)",
+        "(solver.grid_sequence; default auto: from 20000 unknowns on a static run's generated "
+        "mesh, none where its coarsest mesh sticks everywhere; 0: none)",
     )
 
     figures = sub.add_parser(
@@ -229,6 +231,7 @@ def parser() -> argparse.ArgumentParser:
     bench.add_argument("--quick", action="store_true", help="the small meshes only (< 2 min)")
     bench.add_argument("--out", type=_path, help="output folder (default benchmarks/)")
     bench.add_argument("--budget", type=_float, help="seconds after which no run starts")
+    bench.add_argument("--repeat", type=_positive_int, help="run each N times and keep the fastest")
     bench.add_argument("--meshes", help="only these meshes, e.g. 34x19,136x76")
     bench.add_argument("--runs", help="only these runs, e.g. floor,slip,slip-gs")
     bench.add_argument("--ranks", help="the rank counts, e.g. 1 (default 1,2)")
@@ -347,7 +350,7 @@ def _add_converge(sub: Any, run: argparse.ArgumentParser) -> None:
     converge.add_argument("--np", type=_positive_int, default=1, help="MPI ranks (runs mpirun)")
 
 
-ADAPT_DESTS = {"adapt", "adapt_tol", "adapt_max_dofs", "adapt_indicator"}
+ADAPT_DESTS = {"adapt", "adapt_tol", "adapt_max_dofs", "adapt_indicator", "adapt_goal"}
 
 
 def _add_adapt_options(run: argparse.ArgumentParser) -> None:
@@ -361,9 +364,15 @@ def _add_adapt_options(run: argparse.ArgumentParser) -> None:
     run.add_argument(
         "--adapt-tol",
         type=_float,
-        help="stop when the relative error estimate is below TOL (default 0.05; the estimates "
-        "of the dissipation's and the slip area's relative errors for dwr-front, the "
-        "dissipation's for dwr, the energy estimate for zz)",
+        help="stop when the estimated relative error of every goal (--adapt-goal) is at most "
+        "TOL (default 0.05)",
+    )
+    run.add_argument(
+        "--adapt-goal",
+        metavar="GOALS",
+        help="the goal quantities whose estimated relative errors --adapt-tol bounds: "
+        "comma-separated dissipation (DWR-corrected), reaction (Rx), active_area (default all "
+        "three)",
     )
     run.add_argument(
         "--adapt-max-dofs",
@@ -654,6 +663,7 @@ def cmd_run(args: argparse.Namespace, extra: list[str]) -> int:
             from . import adaptivity
 
             cfg = adaptivity.prepare(cfg, tol=args.adapt_tol, max_dofs=args.adapt_max_dofs)
+            adaptivity.parse_goals(args.adapt_goal)  # a bad goal: one line, before any output
         out_dir = Path(args.out or plan.default_out("run", cfg.name, cfg["output"]["dir"]))
         if not cfg["plate"]["mesh_file"]:  # refuse a mesh too big for memory before any output
             meshing.check_size(
@@ -678,6 +688,7 @@ def cmd_run(args: argparse.Namespace, extra: list[str]) -> int:
                     tol=args.adapt_tol,
                     max_dofs=args.adapt_max_dofs,
                     out=out,
+                    goals=args.adapt_goal,
                     **({"indicator": args.adapt_indicator} if args.adapt_indicator else {}),
                 )
             else:
@@ -1025,7 +1036,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
         return _fail(str(err), EXIT_INPUT)
     if args.budget is not None:
         cmd += ["--budget", str(args.budget)]
-    for flag in ("meshes", "runs", "ranks", "parallel_meshes", "substitution", "linear"):
+    for flag in ("meshes", "runs", "ranks", "parallel_meshes", "substitution", "linear", "repeat"):
         if getattr(args, flag) is not None:
             cmd += [f"--{flag.replace('_', '-')}", getattr(args, flag)]
     code = subprocess.call(cmd, cwd=checkout() or Path.cwd())
