@@ -230,7 +230,7 @@ BAD: dict[str, Bad] = {
         ("--pc-variables", "'uw'", "u, wd"),
     ),
     "pc-variables-wd-direct-cli": Bad(
-        ("paper-slip", "--pc-variables", "wd", *SMALL),
+        ("paper-slip", "--pc-variables", "wd", "--linear", "direct", *SMALL),
         ("solver.pc_variables = 'wd'", "iterative path"),
     ),
     # configuration structure
