@@ -144,7 +144,7 @@ def test_change_of_variables():
 def test_wd_needs_the_iterative_path():
     """solver.pc_variables = 'wd' with the direct solver is refused before the solve."""
     with pytest.raises(config.InputError, match="pc_variables = 'wd' needs the iterative path"):
-        _solve("paper-slip", **{"solver.pc_variables": "wd"})
+        _solve("paper-slip", **{"solver.pc_variables": "wd", "solver.linear": "direct"})
 
 
 def test_wd_split_gives_the_u_preconditioners_answer():
