@@ -898,6 +898,14 @@ def snapshot(model: DrapingModel, probes: Probes) -> dict[str, np.ndarray] | Non
     cells = glob[m.W.dofmap.list[:n_cells]]
     if m.mesh.topology.cell_name() == "quadrilateral":
         cells = cells[:, [0, 1, 3, 2]]
+    # the tools' contact pressure p_t (summed over the tools) and the punch's, per cell
+    tool_p = np.zeros(n_cells)
+    punch_p = np.zeros(n_cells)
+    for k, tool in enumerate(m.tools):
+        p_t = postprocess.interpolate(m.Q, tool["p"], "p_t").x.array[:n_cells]
+        tool_p += p_t
+        if k == 0:  # the punch
+            punch_p = p_t.copy()
     data = (
         glob[:n_nodes],
         pos[:n_nodes],
@@ -905,6 +913,8 @@ def snapshot(model: DrapingModel, probes: Probes) -> dict[str, np.ndarray] | Non
         probes.gamma.x.array[:n_cells].copy(),
         slip.x.array[:n_cells].copy(),
         m.p.x.array[:n_cells].copy(),
+        tool_p,
+        punch_p > 0.0,
     )
     gathered = comm.gather(data, root=0)
     if comm.rank != 0:
@@ -918,6 +928,8 @@ def snapshot(model: DrapingModel, probes: Probes) -> dict[str, np.ndarray] | Non
         "gamma": np.concatenate([g[3] for g in gathered]),
         "slip": np.concatenate([g[4] for g in gathered]),
         "pressure": np.concatenate([g[5] for g in gathered]),
+        "tool_pressure": np.concatenate([g[6] for g in gathered]),
+        "contact": np.concatenate([g[7] for g in gathered]),
     }
 
 
@@ -962,6 +974,7 @@ class Steps:
                 ("u1", m.u1),
                 ("u2", m.u2),
                 ("slip", m.slip),
+                ("slip_increment", m.slip_increment),
             )
         ]
         self._p = fem.Function(m.P, name="p")
@@ -988,7 +1001,7 @@ class Steps:
         return record["punch_stroke_mm"]
 
     def series_fields(self) -> list[fem.Function]:
-        """The mean displacement, u1, u2, the slip, p and γ."""
+        """The mean displacement, u1, u2, the slip, the step's slip change, p and γ."""
         for f, e in self._vectors:
             f.interpolate(e)
         self._p.x.array[:] = self.model.p.x.array
@@ -1064,7 +1077,25 @@ class Steps:
         """punch_force.png and the formed blank (formed_*.png) into ``folder``.  Collective."""
         cfg, d = self.cfg, self.cfg["draping"]
         shot = snapshot(self.model, self.probes)
-        title = f"{cfg.name}: theta = {cfg['material']['theta']:g} deg, stroke {d['stroke']:g} mm"
+        title = f"{cfg.name}: θ = {cfg['material']['theta']:g}°, stroke {d['stroke']:g} mm"
+        tools = None
+        if self.model.tools_on:
+            pl = cfg["plate"]
+            tools = figures.hemisphere_tools(
+                punch_radius=d["punch_radius"],
+                stroke=d["stroke"],
+                die_opening_radius=d["die_opening_radius"],
+                die_entry_radius=d["die_entry_radius"],
+                extent=0.5 * max(pl["length"], pl["width"]),
+                holder_gap=float(self.model.holder_gap.value),
+            )
         figures.on_rank0(
-            self.model.mesh.comm, figures.draping_figures, result.steps, shot, folder, title=title
+            self.model.mesh.comm,
+            figures.draping_figures,
+            result.steps,
+            shot,
+            folder,
+            title=title,
+            shear_range=d.get("shear_range"),  # --shear-range (degrees), once it exists
+            tools=tools,
         )
