@@ -551,7 +551,10 @@ def _can_plot() -> bool:
     """Whether the pictures' packages import here (pyvista and matplotlib: the [plot] extra)."""
     import importlib.util
 
-    return all(importlib.util.find_spec(m) is not None for m in ("pyvista", "matplotlib"))
+    try:
+        return all(importlib.util.find_spec(m) is not None for m in ("pyvista", "matplotlib"))
+    except (ImportError, ValueError):  # a finder that refuses it
+        return False
 
 
 def _committed() -> None:

@@ -19,14 +19,16 @@ pytestmark = pytest.mark.serial_only
 CASE = ("bias-extension", "--nx", "10", "--ny", "5", "--steps", "6", "--quiet")
 IGNORED = {"wall_time_s", "time_s", "created", "restarted_from", "setup_s", "solve_s", "output_s"}
 IGNORED |= {"peak_memory_mb"}
+# (and linear_solver.iterations: the linear solves of this process, which a restart begins anew)
 
 
 def assert_close(a, b, where: str = "summary") -> None:
     """Equal structure; numbers equal to 1e-8 (relative, absolute below 1e-12)."""
     if isinstance(a, dict):
         assert isinstance(b, dict), where
-        keys = {k for k in a if k not in IGNORED and not k.endswith("_s")}
-        assert keys == {k for k in b if k not in IGNORED and not k.endswith("_s")}, where
+        ignored = IGNORED | ({"iterations"} if where.endswith(".linear_solver") else set())
+        keys = {k for k in a if k not in ignored and not k.endswith("_s")}
+        assert keys == {k for k in b if k not in ignored and not k.endswith("_s")}, where
         for k in sorted(keys):
             assert_close(a[k], b[k], f"{where}.{k}")
     elif isinstance(a, list):

@@ -104,6 +104,7 @@ def test_bench_accepts_good_arguments(tmp_path):
         substitution=None,
         timeout=60.0,
         budget=None,
+        repeat=1,
     )
     assert bench.check_args(args) is None
     plan = bench.make_plan(args)
