@@ -76,8 +76,9 @@ class PressureDependentFriction(friction.RegularisedFriction):
 # %% [markdown]
 # ## Solve with it
 #
-# With $\mu_1 = 0$ the law is eq. 21 with $\mu = \mu_0$, and gives the shipped law's answer;
-# with $\mu_1 > 0$ the layers hold together harder and slide on less of the plate.
+# With $\mu_1 = 0$ the law is eq. 21 with $\mu = \mu_0$, and gives the shipped law's answer
+# (checked below); with $\mu_1 > 0$ the bound $\mu(p)\,p$ is higher, and the table shows what
+# that does to the slip area, the reaction and the dissipation on this mesh.
 
 # %%
 mu = 0.3
