@@ -49,7 +49,7 @@ BYTE_TIME = 1.0 / 10e9  # s per byte: 10 GB/s per link (assumption)
 NEIGHBOURS = 8  # a 2D subdomain's neighbours (edges and corners) against 1 in a 2-rank strip
 REDUCTIONS = 3  # global reductions per CG iteration (two inner products and the norm)
 COARSE_FRACTION = 0.02  # of a serial iteration: the coarse-grid solve on one rank (assumption)
-NEWTON_GROWTH = 0.2  # Newton steps ∝ N^0.2 on paper-slip (measured, benchmarks/README.md)
+NEWTON_GROWTH = 0.2  # Newton steps ∝ N^0.2 on paper-slip (measured, benchmarks/records/)
 WEAK_PER_RANK = 250_000  # unknowns per rank of the weak-scaling curves
 RANKS = [1, 2, 4, 8, 16, 32, 64, 128, 256]
 
@@ -297,7 +297,7 @@ def plot(result: dict[str, Any], path: Path) -> None:
 
 
 def markdown(result: dict[str, Any]) -> str:
-    """The model's predictions as Markdown tables (for benchmarks/README.md)."""
+    """The model's predictions as Markdown tables (for benchmarks/records/)."""
     ps = [p for p in RANKS if p >= 8 or p <= 2]
     head = "| path | kind | calibrated on | " + " | ".join(f"P = {p}" for p in ps) + " |"
     rule = "|" + "---|" * (3 + len(ps))

@@ -1,4 +1,4 @@
-"""Markdown tables of benchmarks/results.json (for benchmarks/README.md).
+"""Markdown tables of benchmarks/results.json (for benchmarks/records/performance.md).
 
 python3 benchmarks/table.py [benchmarks/results.json]
 """

@@ -90,7 +90,7 @@ SCHEMA: dict[str, Any] = {
         "atol_factor": ("float", 1e-9, TOLERANCE),
         # the solver of the reduced problem: "auto" is primal-dual Newton where it applies
         # (regularised friction at the Gauss points, outer pressure loop), Newton elsewhere;
-        # "substitution" is the paper's eq. (25) (see benchmarks/README.md)
+        # "substitution" is the paper's eq. (25) (see benchmarks/records/performance.md)
         "inner": ("str", "auto", ("auto", "primal-dual", "newton", "substitution")),
         # the linear solver inside Newton: "direct" (MUMPS), "iterative" (CG + GAMG on the
         # blocked layout), "auto" (by size, and direct where nested iteration's coarsest mesh

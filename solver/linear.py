@@ -1,6 +1,6 @@
 """The linear solver inside Newton: a direct factorisation, or CG + algebraic multigrid.
 
-``solver.linear`` chooses (see benchmarks/README.md for the measurements):
+``solver.linear`` chooses (see benchmarks/records/ for the measurements):
 
 - ``"direct"``: MUMPS Cholesky/LU, as the inner solvers set it;
 - ``"iterative"``: CG preconditioned by smoothed-aggregation GAMG with the rigid motions of
@@ -34,7 +34,7 @@ from dolfinx import fem, la
 from mpi4py import MPI
 from petsc4py import PETSc
 
-# unknowns from which "auto" takes the iterative path (measured: benchmarks/README.md; the
+# unknowns from which "auto" takes the iterative path (measured: benchmarks/records/; the
 # stick/slip case at 136 x 76 (42k) is as fast either way, at 272 x 152 (167k) iterative is
 # 1.3x faster, benchmarks/growth7.json)
 AUTO_CROSSOVER = 100_000
@@ -46,7 +46,7 @@ NESTED_CROSSOVER = 20_000
 
 # primal-dual Newton keeps the multigrid setup of an earlier Jacobian while CG needs at most
 # this many iterations with it (-1: a new setup, on the kept interpolation, at every Jacobian;
-# measured: benchmarks/README.md)
+# measured: benchmarks/records/)
 REFRESH_ITS = 30
 # ... whatever Newton's rate: with multigrid CG's iteration count alone says whether the kept
 # setup still preconditions the new Jacobian (a factorisation is judged by |F|'s fall as well)

@@ -402,7 +402,7 @@ class PrimalDualNewtonSolver(NewtonSolver):
     Jacobian (:func:`primal_dual`) uses it in :func:`friction.dual_friction_tangent`.  Primal
     Newton (λ = μp ū/|ū|) has no stiffness along the slip direction where a point has just
     started to slide, so its bt line search takes tiny steps there; the primal–dual tangent keeps
-    that stiffness (the step counts of both are in benchmarks/README.md).  The residual, its
+    that stiffness (the step counts of both are in benchmarks/records/).  The residual, its
     tolerance and so the answer are those of Newton.
     """
 

@@ -37,7 +37,7 @@ from .transfer import carry_state
 MIN_CELLS = 2  # the coarsest mesh keeps at least this many cells along each side
 # A coarse solution is only a starting point, whose discretisation error is far above these
 # tolerances: solving it as tightly as the fine mesh would buy nothing.  Looser still, the fine
-# mesh needs more Newton steps than the coarse ones save (benchmarks/README.md).
+# mesh needs more Newton steps than the coarse ones save (benchmarks/records/performance.md).
 COARSE_OUTER_TOL = 1e-3
 COARSE_ATOL_FACTOR = 1e-4
 # "auto" applies nested iteration from this many unknowns of the case's mesh: the cold direct
