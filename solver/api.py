@@ -163,8 +163,7 @@ def run(
     cfg = cfg.with_overrides(_overrides(overrides))
     given = {**cfg["solver"]["petsc"], **(petsc_options or {})}
     try:  # no output folder here: PETSc's viewers may write to the screen only
-        tokens = plan.petsc_tokens(given) + os.environ.get("PETSC_OPTIONS", "").split()
-        plan.confine_petsc(tokens, None)
+        plan.confine_petsc(plan.run_petsc_tokens([], given, dict(os.environ)), None)
     except plan.PlanError as err:
         raise InputError(str(err)) from None
     db = PETSc.Options()

@@ -394,6 +394,8 @@ def _add_adapt_options(run: argparse.ArgumentParser) -> None:
 
 def petsc_options(tokens: list[str]) -> dict[str, str]:
     """['-snes_monitor', '-ksp_type', 'gmres'] -> {'snes_monitor': '', 'ksp_type': 'gmres'}."""
+    from . import plan
+
     options: dict[str, str] = {}
     i = 0
     while i < len(tokens):
@@ -402,22 +404,12 @@ def petsc_options(tokens: list[str]) -> dict[str, str]:
             hint = _nearest_flag(token, "run") if token.startswith("--") else ""
             raise SystemExit(_fail(f"unrecognised argument {token!r}{hint}", EXIT_INPUT))
         value = ""
-        if i + 1 < len(tokens) and not _is_option(tokens[i + 1]):
+        if i + 1 < len(tokens) and not plan.is_petsc_option(tokens[i + 1]):
             value = tokens[i + 1]
             i += 1
         options[token[1:]] = value
         i += 1
     return options
-
-
-def _is_option(token: str) -> bool:
-    if not token.startswith("-"):
-        return False
-    try:
-        float(token)
-    except ValueError:
-        return True
-    return False
 
 
 def _fail(message: str, code: int) -> int:
@@ -538,12 +530,7 @@ def _petsc_outputs(extra: list[str], cfg: Any, out: Any) -> tuple[str, ...]:
     """The files in the output folder that the run's PETSc options write (for its manifest)."""
     from . import plan
 
-    tokens = [
-        *plan._petscrc(dict(os.environ)),
-        *extra,
-        *os.environ.get("PETSC_OPTIONS", "").split(),
-        *plan.petsc_tokens(cfg["solver"]["petsc"]),
-    ]
+    tokens = plan.run_petsc_tokens(extra, cfg["solver"]["petsc"], dict(os.environ))
     return tuple(plan.petsc_outputs(tokens, out.path))
 
 

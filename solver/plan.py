@@ -150,11 +150,19 @@ def check_path(text: str, what: str) -> Path:
     return resolved
 
 
-def _output_folder(text: str, what: str = "output folder") -> Path:
-    path = check_path(text, what)
-    if path.exists() and not path.is_dir():
-        raise PlanError(f"{what} {text!r} cannot be written: it is a file, not a folder")
-    return path
+def _output_folder(
+    text: str, argv: list[str], rewrite: dict[str, str], *, owned: bool = True
+) -> Path:
+    """The output folder ``text``, resolved and checked (not a file; with ``owned``, empty or a
+    warpweft result's); its resolved path goes into ``rewrite`` when the program needs it."""
+    out, moved = _resolved(text, "output folder", raw=_typed(argv, "--out"))
+    if out.exists() and not out.is_dir():
+        raise PlanError(f"output folder {text!r} cannot be written: it is a file, not a folder")
+    if moved:
+        rewrite["--out"] = str(out)
+    if owned:
+        _ours_or_empty(out)
+    return out
 
 
 def _file_kind(path: Path) -> str:
@@ -294,11 +302,11 @@ def petsc_files(tokens: list[str], *, _depth: int = 0) -> PetscFiles:
     while i < len(tokens):
         token = tokens[i]
         value = None
-        if i + 1 < len(tokens) and not _petsc_option(tokens[i + 1]):
+        if i + 1 < len(tokens) and not is_petsc_option(tokens[i + 1]):
             value = tokens[i + 1]
             i += 1
         i += 1
-        if not _petsc_option(token):
+        if not is_petsc_option(token):
             continue
         name = token.lstrip("-")
         shown = f"-{name}" + (f" {value}" if value is not None else "")
@@ -344,7 +352,8 @@ def petsc_files(tokens: list[str], *, _depth: int = 0) -> PetscFiles:
     return found
 
 
-def _petsc_option(token: str) -> bool:
+def is_petsc_option(token: str) -> bool:
+    """Whether a command-line token is a PETSc option's name (``-x``, not a number like -1)."""
     if not token.startswith("-") or len(token) < 2:
         return False
     try:
@@ -426,6 +435,12 @@ def _typed(argv: list[str], flag: str) -> str | None:
     return value
 
 
+def run_petsc_tokens(extra: list[str], table: dict, environ: dict[str, str]) -> list[str]:
+    """All the PETSc options of a run, as tokens: the rc files PETSc reads by itself, the
+    command line's, ``PETSC_OPTIONS`` and the case's ``[solver.petsc]`` table."""
+    return [*_petscrc(environ), *extra, *_petsc_env(environ), *petsc_tokens(table)]
+
+
 def _petscrc(environ: dict[str, str]) -> list[str]:
     """PETSc reads ``~/.petscrc``, ``./.petscrc`` and ``./petscrc`` by itself: those that
     exist are options files like any other, checked the same way."""
@@ -492,22 +507,9 @@ def plan(argv: list[str], *, environ: dict[str, str] | None = None) -> Plan:
         out_text = args.out
         if out_text is None:
             out_text = default_out(command, name, _str(raw, "output", "dir"))
-        out, moved = _resolved(out_text, "output folder", raw=_typed(argv, "--out"))
-        if out.exists() and not out.is_dir():
-            raise PlanError(
-                f"output folder {out_text!r} cannot be written: it is a file, not a folder"
-            )
-        if moved:
-            rewrite["--out"] = str(out)
-        _ours_or_empty(out)
+        out = _output_folder(out_text, argv, rewrite)
         p.rw.append(out)
-        tokens = [
-            *_petscrc(environ),
-            *extra,
-            *_petsc_env(environ),
-            *petsc_tokens(_table(raw, "solver", "petsc")),
-        ]
-        p.ro += confine_petsc(tokens, out)
+        p.ro += confine_petsc(run_petsc_tokens(extra, _table(raw, "solver", "petsc"), environ), out)
         if command == "run":
             p.expect.append(out / SUMMARY_FILE)
             p.failed.append(out / FAILED_SUMMARY_FILE)
@@ -518,15 +520,8 @@ def plan(argv: list[str], *, environ: dict[str, str] | None = None) -> Plan:
         if out_arg is None and command == "demo":
             out_arg = f"results/demos/{args.name}"  # the demos' own default, in the cwd
         if out_arg is not None:
-            out, moved = _resolved(out_arg, "output folder", raw=_typed(argv, "--out"))
-            if out.exists() and not out.is_dir():
-                raise PlanError(
-                    f"output folder {out_arg!r} cannot be written: it is a file, not a folder"
-                )
-            if moved:
-                rewrite["--out"] = str(out)
-            if command != "demo":  # a demo writes result folders of its own below it
-                _ours_or_empty(out)
+            # (a demo writes result folders of its own below its folder)
+            out = _output_folder(out_arg, argv, rewrite, owned=command != "demo")
             p.rw.append(out)
             if command == "figures":
                 p.expect.append(out / FIGURES_FILE)
