@@ -55,17 +55,7 @@ def say(*text) -> None:
         print(*text, flush=True)
 
 
-def show(*pictures: Path) -> None:
-    """Show pictures where this runs as a notebook (the documentation's build); as a script
-    it only writes them."""
-    try:
-        from IPython import get_ipython
-        from IPython.display import Image, display
-    except ImportError:
-        return
-    if comm.rank == 0 and get_ipython() is not None:
-        for picture in pictures:
-            display(Image(filename=str(picture)))
+show = figures.show_in_notebook  # pictures in the documentation's notebook
 
 
 # -

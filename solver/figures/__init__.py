@@ -81,7 +81,7 @@ from .style import (
     sci,
     symmetric_range,
 )
-from .xserver import display, offscreen
+from .xserver import display, offscreen, show_in_notebook
 
 ADAPTED_MESH_FIGURE = "adapted_mesh.png"  # an adaptive run's last mesh (solver/adaptivity.py)
 # The pictures that `warpweft run` may write: a later run into the same folder replaces them all,
@@ -139,6 +139,7 @@ __all__ = [
     "mesh_picture",
     "mould_picture",
     "offscreen",
+    "show_in_notebook",
     "on_rank0",
     "plot_central_angle",
     "plot_force_displacement",

@@ -17,7 +17,7 @@ import time
 from collections.abc import Iterator
 from pathlib import Path
 
-__all__ = ["display", "offscreen"]
+__all__ = ["display", "offscreen", "show_in_notebook"]
 
 _xvfb: subprocess.Popen | None = None
 
@@ -88,3 +88,22 @@ def offscreen() -> Iterator[None]:
         else:
             os.environ["DISPLAY"] = saved[0]
         pyvista.OFF_SCREEN = saved[1]
+
+
+def show_in_notebook(*pictures) -> None:
+    """Show PNGs where this runs as a notebook (the documentation's build runs the demos so),
+    on rank 0; as a script, do nothing (the pictures are written already).
+
+    Args:
+        pictures: paths of PNG files.
+    """
+    try:
+        from IPython import get_ipython
+        from IPython.display import Image, display
+    except ImportError:
+        return
+    from mpi4py import MPI
+
+    if MPI.COMM_WORLD.rank == 0 and get_ipython() is not None:
+        for picture in pictures:
+            display(Image(filename=str(picture)))
