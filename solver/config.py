@@ -24,6 +24,7 @@ import numpy as np
 
 from . import known_cases  # noqa: F401 (the shipped cases; config.known_cases for callers)
 from .materials import Layer, compliance, positive_definite, stiffness
+from .plan import file_problem
 
 
 class InputError(ValueError):
@@ -217,37 +218,6 @@ def load(name_or_path: str) -> Config:
         text = (resources.files("solver") / "cases" / f"{name_or_path}.toml").read_text()
         source = f"case {name_or_path}"
     return loads(text, source=source)
-
-
-def file_problem(path: str | Path) -> str | None:
-    """Why ``path`` is not a regular file to read, as a phrase ("not found", "a folder", "a
-    loop of symbolic links", "a dangling symbolic link to 'x'", "a named pipe, not a file",
-    ...), or None.  Only stat is called: nothing is opened, so a named pipe cannot block."""
-    try:
-        mode = os.stat(path).st_mode
-    except ValueError:  # a NUL character (TOML's "\u0000", the API)
-        return "not a valid file name (it holds a NUL character)"
-    except OSError as err:
-        if err.errno == errno.ELOOP:
-            return "a loop of symbolic links"
-        if err.errno == errno.ENAMETOOLONG:
-            return "a name too long for the file system"
-        if err.errno in (errno.ENOENT, errno.ENOTDIR):
-            if os.path.islink(path):
-                return f"a dangling symbolic link to {os.readlink(path)!r}, which does not exist"
-            return "not found"
-        return f"not accessible ({err.strerror})"
-    if stat.S_ISREG(mode):
-        return None
-    if stat.S_ISDIR(mode):
-        return "a folder"
-    if stat.S_ISFIFO(mode):
-        return "a named pipe, not a file"
-    if stat.S_ISSOCK(mode):
-        return "a socket, not a file"
-    if stat.S_ISCHR(mode) or stat.S_ISBLK(mode):
-        return "a device, not a file"
-    return "not a regular file"
 
 
 def read_text(path: str | Path) -> str:

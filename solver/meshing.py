@@ -16,7 +16,8 @@ import numpy as np
 from mpi4py import MPI
 
 from . import compat
-from .config import BOUNDARIES, InputError, file_problem
+from .config import BOUNDARIES, InputError
+from .plan import file_problem
 
 REQUIRED = ("clamped", "loaded")
 # Bytes per cell of a two-layer Q1 solve with MUMPS: measured peak RSS 460 MiB at 200 x 100

@@ -31,7 +31,9 @@ starts; everything else is checked by the program itself.
 
 from __future__ import annotations
 
+import errno
 import os
+import stat
 import sys
 import tomllib
 from dataclasses import dataclass, field
@@ -165,16 +167,34 @@ def _output_folder(
     return out
 
 
-def _file_kind(path: Path) -> str:
-    import stat
-
-    mode = os.stat(path).st_mode
+def file_problem(path: str | Path) -> str | None:
+    """Why ``path`` is not a regular file to read, as a phrase ("not found", "a folder", "a
+    loop of symbolic links", "a dangling symbolic link to 'x'", "a named pipe, not a file",
+    ...), or None.  Only stat is called: nothing is opened, so a named pipe cannot block."""
+    try:
+        mode = os.stat(path).st_mode
+    except ValueError:  # a NUL character (TOML's "\u0000", the API)
+        return "not a valid file name (it holds a NUL character)"
+    except OSError as err:
+        if err.errno == errno.ELOOP:
+            return "a loop of symbolic links"
+        if err.errno == errno.ENAMETOOLONG:
+            return "a name too long for the file system"
+        if err.errno in (errno.ENOENT, errno.ENOTDIR):
+            if os.path.islink(path):
+                return f"a dangling symbolic link to {os.readlink(path)!r}, which does not exist"
+            return "not found"
+        return f"not accessible ({err.strerror})"
+    if stat.S_ISREG(mode):
+        return None
+    if stat.S_ISDIR(mode):
+        return "a folder"
     if stat.S_ISFIFO(mode):
-        return "a named pipe"
+        return "a named pipe, not a file"
     if stat.S_ISSOCK(mode):
-        return "a socket"
+        return "a socket, not a file"
     if stat.S_ISCHR(mode) or stat.S_ISBLK(mode):
-        return "a device"
+        return "a device, not a file"
     return "not a regular file"
 
 
@@ -196,8 +216,7 @@ def _case_toml(case: str) -> tuple[dict, Path | None]:
         if os.path.lexists(case):
             check_path(case, "configuration file")  # a dangling link, a loop: one line here
         if path.exists() and not path.is_file():
-            kind = _file_kind(path)
-            raise PlanError(f"configuration file {case!r} is {kind}, not a file")
+            raise PlanError(f"configuration file {case!r} is {file_problem(path)}")
         if not path.is_file():
             return {}, None  # the program reports it missing
         resolved = check_path(case, "configuration file")
