@@ -204,6 +204,8 @@ def check_folder(folder: Path, *, writes: tuple[str, ...] = ()) -> dict[str, dic
     if not folder.is_dir():
         return None
     entries = read_manifest(folder)
+    if entries is not None and not writes:
+        return entries  # a warpweft result's folder; nothing to fingerprint for that
     foreign = foreign_entries(folder, entries)
     if entries is None and foreign:
         raise OwnershipError(
