@@ -823,7 +823,7 @@ def cmd_converge(args: argparse.Namespace, extra: list[str]) -> int:
         else:
             convergence.check_steps(cfg, steps_levels=args.steps_levels)
         out_dir = Path(args.out or plan.default_out("converge", cfg.name, cfg["output"]["dir"]))
-        out = results.OutputDir(out_dir, comm)
+        out = results.OutputDir(out_dir, comm, command="converge")
     except config.InputError as err:
         return _fail(str(err), EXIT_INPUT) if comm.rank == 0 else EXIT_INPUT
 
@@ -1021,7 +1021,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
     folder = out or (script.parent / "runs" if args.quick else script.parent)
     names = ["quick.json", "quick.png"] if quick_default else ["results.json", "scaling.png"]
     try:  # bench writes its records in place: only over records that warpweft wrote
-        ownership.check_folder(folder, writes=tuple(names))
+        ownership.check_folder(folder, writes=tuple(names), command="bench")
     except ownership.OwnershipError as err:
         return _fail(str(err), EXIT_INPUT)
     if args.budget is not None:
@@ -1032,7 +1032,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
     code = subprocess.call(cmd, cwd=checkout() or Path.cwd())
     if code != EXIT_INPUT and folder.is_dir():  # bad input: nothing written, nothing recorded
         try:
-            ownership.record(folder, names)
+            ownership.record(folder, names, command="bench")
         except (OSError, ownership.OwnershipError) as err:
             return _fail(f"the benchmark's records in {folder} were not recorded: {err}", 1)
     return code
@@ -1053,7 +1053,7 @@ def cmd_docs(args: argparse.Namespace) -> int:
 
     out_dir = Path(args.out).resolve() if args.out else source / "_build" / "html"
     try:  # the site appears whole, over an earlier build that warpweft wrote, or not at all
-        out = results.OutputDir(out_dir, MPI.COMM_SELF)
+        out = results.OutputDir(out_dir, MPI.COMM_SELF, command="docs")
     except config.InputError as err:
         return _fail(str(err), EXIT_INPUT)
     try:

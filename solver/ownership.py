@@ -35,6 +35,7 @@ __all__ = [
     "OwnershipError",
     "fingerprint",
     "read_manifest",
+    "manifest_command",
     "write_manifest",
     "owned",
     "live",
@@ -124,11 +125,25 @@ def read_manifest(folder: Path) -> dict[str, dict] | None:
     return data["entries"]
 
 
-def write_manifest(folder: Path, entries: dict[str, dict]) -> None:
-    """Write the manifest atomically (a temporary file renamed into place)."""
+def manifest_command(folder: Path) -> str | None:
+    """The command whose result the folder holds (``run``, ``figures``, ...), if recorded."""
+    try:
+        data = json.loads((Path(folder) / MANIFEST_FILE).read_text())
+    except (OSError, UnicodeDecodeError, ValueError):
+        return None
+    command = data.get("command") if isinstance(data, dict) else None
+    return command if isinstance(command, str) else None
+
+
+def write_manifest(folder: Path, entries: dict[str, dict], *, command: str | None = None) -> None:
+    """Write the manifest atomically (a temporary file renamed into place).  ``command``: the
+    command whose result the folder holds (kept from the manifest there when not given)."""
     path = Path(folder) / MANIFEST_FILE
     tmp = path.with_name(f"{MANIFEST_FILE}.{os.getpid()}.tmp")
+    command = command or manifest_command(folder)
     data = {"tool": _TOOL, "version": _VERSION, "entries": dict(sorted(entries.items()))}
+    if command:
+        data["command"] = command
     tmp.write_text(json.dumps(data, indent=1) + "\n")
     os.replace(tmp, path)
 
@@ -189,21 +204,32 @@ def _listing(names: list[str], limit: int = 4) -> str:
     return shown + (f" and {len(names) - limit} more" if len(names) > limit else "")
 
 
-def check_folder(folder: Path, *, writes: tuple[str, ...] = ()) -> dict[str, dict] | None:
+def check_folder(
+    folder: Path, *, writes: tuple[str, ...] = (), command: str | None = None
+) -> dict[str, dict] | None:
     """Refuse an output folder that a new result may not go into; return its manifest entries.
 
     Args:
         folder: the output folder (it need not exist).
         writes: names the new result may write; one that is there and is not ours is refused.
+        command: the command of the new result; a folder holding another command's result
+            (``warpweft figures``' gallery, say) is refused, so that one never replaces the
+            other's files.
 
     Raises:
-        OwnershipError: the folder is not empty and holds no warpweft result, or a name the
-            result writes belongs to someone else.
+        OwnershipError: the folder is not empty and holds no warpweft result, holds another
+            command's, or a name the result writes belongs to someone else.
     """
     folder = Path(folder)
     if not folder.is_dir():
         return None
     entries = read_manifest(folder)
+    other = manifest_command(folder) if entries is not None else None
+    if command and other and other != command:
+        raise OwnershipError(
+            f"output folder {str(folder)!r} holds the result of `warpweft {other}`; a "
+            f"`warpweft {command}` result goes into a folder of its own"
+        )
     if entries is not None and not writes:
         return entries  # a warpweft result's folder; nothing to fingerprint for that
     foreign = foreign_entries(folder, entries)
@@ -254,14 +280,14 @@ def claim_live(folder: Path, name: str, patterns: tuple[str, ...]) -> None:
     write_manifest(folder, entries)
 
 
-def record(folder: Path, names: list[str]) -> None:
+def record(folder: Path, names: list[str], *, command: str | None = None) -> None:
     """Add what warpweft just wrote in place (``bench``'s records) to ``folder``'s manifest."""
     folder = Path(folder)
     entries = read_manifest(folder) or {}
     for name in names:
         if (folder / name).exists():
             entries[name] = fingerprint(folder / name)
-    write_manifest(folder, entries)
+    write_manifest(folder, entries, command=command)
 
 
 def mark(partial: Path) -> None:

@@ -153,7 +153,7 @@ def check_path(text: str, what: str) -> Path:
 
 
 def _output_folder(
-    text: str, argv: list[str], rewrite: dict[str, str], *, owned: bool = True
+    text: str, argv: list[str], rewrite: dict[str, str], *, command: str, owned: bool = True
 ) -> Path:
     """The output folder ``text``, resolved and checked (not a file; with ``owned``, empty or a
     warpweft result's); its resolved path goes into ``rewrite`` when the program needs it."""
@@ -163,7 +163,7 @@ def _output_folder(
     if moved:
         rewrite["--out"] = str(out)
     if owned:
-        _ours_or_empty(out)
+        _ours_or_empty(out, command)
     return out
 
 
@@ -526,7 +526,7 @@ def plan(argv: list[str], *, environ: dict[str, str] | None = None) -> Plan:
         out_text = args.out
         if out_text is None:
             out_text = default_out(command, name, _str(raw, "output", "dir"))
-        out = _output_folder(out_text, argv, rewrite)
+        out = _output_folder(out_text, argv, rewrite, command=command)
         p.rw.append(out)
         p.ro += confine_petsc(run_petsc_tokens(extra, _table(raw, "solver", "petsc"), environ), out)
         if command == "run":
@@ -540,7 +540,7 @@ def plan(argv: list[str], *, environ: dict[str, str] | None = None) -> Plan:
             out_arg = f"results/demos/{args.name}"  # the demos' own default, in the cwd
         if out_arg is not None:
             # (a demo writes result folders of its own below its folder)
-            out = _output_folder(out_arg, argv, rewrite, owned=command != "demo")
+            out = _output_folder(out_arg, argv, rewrite, command=command, owned=command != "demo")
             p.rw.append(out)
             if command == "figures":
                 p.expect.append(out / FIGURES_FILE)
@@ -564,13 +564,13 @@ CHECKOUT_OUTPUTS = {
 }
 
 
-def _ours_or_empty(out: Path) -> None:
+def _ours_or_empty(out: Path, command: str) -> None:
     """A folder that is not empty and holds no warpweft result is refused here already, on the
     host, before any container starts (the program checks the names it writes)."""
     from . import ownership
 
     try:
-        ownership.check_folder(out)
+        ownership.check_folder(out, command=command)
     except ownership.OwnershipError as err:
         raise PlanError(str(err)) from None
 

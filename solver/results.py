@@ -65,11 +65,21 @@ class OutputDir:
         comm: the communicator of the run.
         writes: names beyond :data:`RESULT_FILES` that the run may write (pictures), refused
             up front if something that is not warpweft's has one of them.
+        command: the command whose result this is (``run``, ``converge``, ``figures``,
+            ``docs``): a folder holding another command's result is refused.
     """
 
-    def __init__(self, path: str | Path, comm: MPI.Comm, *, writes: tuple[str, ...] = ()) -> None:
+    def __init__(
+        self,
+        path: str | Path,
+        comm: MPI.Comm,
+        *,
+        writes: tuple[str, ...] = (),
+        command: str = "run",
+    ) -> None:
         self.path = Path(os.path.abspath(os.path.expanduser(str(path))))
         self.comm = comm
+        self.command = command
         self._created: list[Path] = []
         self._lock: int | None = None
         self._folder_lock: int | None = None
@@ -87,7 +97,7 @@ class OutputDir:
                         "wait for it to finish, or choose another --out"
                     )
                     raise _Busy()
-                ownership.check_folder(self.path, writes=(*RESULT_FILES, *writes))
+                ownership.check_folder(self.path, writes=(*RESULT_FILES, *writes), command=command)
                 remove_stale_partials(self.path)
                 tmp = Path(tempfile.mkdtemp(prefix=PARTIAL_PREFIX, dir=self.path))
                 token = tmp.name
@@ -193,7 +203,7 @@ class OutputDir:
         new = {n: ownership.fingerprint(self.tmp / n) for n in names}
         new.update({n: ownership.PETSC_ENTRY for n in petsc if n not in new})
         stale = [n for n in mine if n not in new and (not failed or n in FAILED_FILES)]
-        ownership.write_manifest(self.path, {**mine, **new})  # before anything lands
+        ownership.write_manifest(self.path, {**mine, **new}, command=self.command)  # first
         if SUMMARY_FILE in names:  # incomplete from here on, until the new one lands
             (self.path / SUMMARY_FILE).unlink(missing_ok=True)
         for name in names:
@@ -206,7 +216,7 @@ class OutputDir:
         if SUMMARY_FILE in names:
             os.replace(self.tmp / SUMMARY_FILE, self.path / SUMMARY_FILE)
         kept = {n: fp for n, fp in mine.items() if n not in stale}
-        ownership.write_manifest(self.path, {**kept, **new})
+        ownership.write_manifest(self.path, {**kept, **new}, command=self.command)
         shutil.rmtree(self.tmp, ignore_errors=True)
         self._release()
 

@@ -355,7 +355,7 @@ def gallery(
     cfgs = {tag: config.load(name).with_overrides(overrides or {}) for tag, name in CASES.items()}
     _check_same_but_eta(cfgs["paper"].data, cfgs["slip"].data)
     log = simulation.logger(comm, quiet=quiet)
-    folder = results.OutputDir(out, comm)
+    folder = results.OutputDir(out, comm, command="figures")
     record: dict[str, Any] = {"pictures": {}, "cases": {}}
     try:
         with Sweep(cfgs["paper"], comm=comm, quiet=quiet) as sweep:

@@ -93,3 +93,15 @@ def test_markers_prove_what_is_ours(tmp_path: Path) -> None:
     assert not ownership.is_lock(lock)
     lock.write_text(ownership.LOCK_TEXT)
     assert ownership.is_lock(lock)
+
+
+def test_a_folder_of_another_commands_result_is_refused(tmp_path: Path) -> None:
+    """`warpweft run --out docs/gallery` would replace the gallery's pictures, which are
+    warpweft's too: a folder holds one command's result, and another command is refused."""
+    _result(tmp_path, {"figures.json": "{}"})
+    ownership.write_manifest(tmp_path, ownership.read_manifest(tmp_path), command="figures")
+    assert ownership.check_folder(tmp_path, command="figures") is not None
+    with pytest.raises(ownership.OwnershipError, match="holds the result of `warpweft figures`"):
+        ownership.check_folder(tmp_path, command="run")
+    ownership.record(tmp_path, ["figures.json"])  # the command stays when none is given
+    assert ownership.manifest_command(tmp_path) == "figures"
